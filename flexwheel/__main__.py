@@ -1,0 +1,3 @@
+from flexwheel.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,46 @@
+"""The ``flexwheel`` console command: one module per subcommand.
+
+Each subcommand module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+Errors a user can fix (bad geometry, bad parameters) are printed as one line naming the field, exit 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand name -> module (imported lazily, so `flexwheel modes` never imports warp or rerun)
+COMMANDS = {
+    "modes": "flexwheel.cli.modes",
+}
+
+
+def _user_errors():
+    from flexwheel.model.geometry import GeometryError
+    from flexwheel.model.modal import AnalysisError
+
+    return (GeometryError, AnalysisError)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="flexwheel", description="Dynamics of a rotating flexible railway wheelset.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, modname in COMMANDS.items():
+        mod = importlib.import_module(modname)
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args._run(args) or 0)
+    except _user_errors() as err:
+        print(f"flexwheel {args.command}: error: {err}", file=sys.stderr)
+        return 2

@@ -1,0 +1,32 @@
+"""flexwheel modes: the paper's Table 1 (non-rotating, rotating-frame and fixed-frame frequencies)."""
+from __future__ import annotations
+
+from flexwheel.cli.common import add_geometry_argument, finite_float, load_model, omega_of, parse_harmonics
+
+HELP = "natural frequencies in the rotating and fixed frames (the paper's Table 1)"
+
+
+def add_arguments(p) -> None:
+    add_geometry_argument(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--speed-kmh", type=finite_float("speed-kmh"), default=300.0, help="vehicle speed, km/h (default 300)")
+    g.add_argument("--omega", type=finite_float("omega"), help="wheelset angular velocity, rad/s (instead of a speed)")
+    p.add_argument("--harmonics", type=parse_harmonics, default=list(range(9)), help="nodal diameters, e.g. 0-8 (default)")
+    p.add_argument("--fmax", type=finite_float("fmax"), default=3000.0, help="highest non-rotating frequency, Hz (default 3000)")
+    p.add_argument("--prestress", action="store_true", help="add the geometric stiffness of the centrifugal pre-stress")
+    p.add_argument("--json", metavar="PATH", help="write the table as JSON")
+
+
+def run(args) -> int:
+    from flexwheel.model.modal import AnalysisError, run_modes
+
+    if not args.fmax > 0:
+        raise AnalysisError(f"fmax: must be > 0 Hz, got {args.fmax:g}")
+    model = load_model(args)
+    omega = omega_of(args, model.geometry)
+    result = run_modes(model, omega, args.harmonics, args.fmax, prestress=args.prestress)
+    print(result.table())
+    if args.json:
+        result.to_json(args.json)
+        print(f"wrote {args.json}")
+    return 0
