@@ -64,7 +64,10 @@ def mesh_geometry(geo: Geometry) -> Mesh:
             ids = [occ.addPoint(p[0], p[1], 0.0) for p in c.points]
             embed += [(1, occ.addLine(*ids))] if c.is_segment else [(0, ids[0])]
         # fragment: one conforming mesh; the map tells which output surfaces came from which region
-        _, pieces = occ.fragment(surfaces, embed)
+        if len(surfaces) + len(embed) > 1:
+            _, pieces = occ.fragment(surfaces, embed)
+        else:  # a lone surface: OCC's fragment is a no-op and returns an empty map
+            pieces = [[s] for s in surfaces]
         occ.synchronize()
         fields = []
         for reg, piece in zip(geo.regions, pieces[: len(surfaces)]):

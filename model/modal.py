@@ -1,11 +1,14 @@
 """Eigen-analysis in both frames: non-rotating omega_0, rotating-frame omega_L (Eq. 26), fixed-frame
 omega_E (Eq. 34), their relation omega_E = omega_L -+ h Omega (Eq. 39), and Campbell diagrams.
 
-Each harmonic is solved in the complex form of ``system``: q = P~ - i P- multiplies exp(i h theta), so a
-free vibration q exp(i (h theta + omega t)) with signed omega is a wave travelling in -theta for
-omega > 0 (backward, against the spin) and in +theta for omega < 0 (forward, with the spin). The
-whirl direction is read from that sign, not from sorting. The real 6N system has one mode per signed
-eigenvalue of the complex one at frequency |omega|.
+Each harmonic is solved in the real travelling-wave form of ``system``: the amplitude x of
+exp(i h theta) obeys (K + omega W - omega^2 M) x = 0 with real symmetric M, W, K, so every
+eigenvalue omega of a stable model is real and signed. A free vibration x exp(i (h theta + omega t))
+travels backward (against the spin) for omega > 0 and forward (with the spin) for omega < 0: the
+whirl is read from that sign, not from sorting. The real 6N system of the paper has one mode per
+signed eigenvalue at frequency |omega| (h >= 1); at h = 0 each mode appears as +-omega.
+Eigenvalues come from shift-invert Arnoldi on the linearised pencil and are refined by the
+Rayleigh step x'(K + omega W - omega^2 M)x = 0 (a scalar quadratic).
 """
 from __future__ import annotations
 
