@@ -1,0 +1,117 @@
+"""Explicit time integration of the harmonic equations of motion (Eqs. 25-26 rotating, 34-35 fixed frame).
+
+``make_integrator`` builds one ``Integrator`` over a backend: 'numpy' (SciPy reference), 'warp' (cpu, cuda)
+or 'taichi' (cpu, cuda). Warp and Taichi are imported only when asked for. The model must carry the lumped
+mass (``model.lumped()``); a ``KernelInputs`` (saved without gmsh, ``KernelInputs.load``) is accepted too.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .integrator import IntegrationError, Integrator
+from .operators import FRAMES, KernelError, KernelInputs, kernel_inputs, step_tables, with_dt
+
+BACKENDS = ("numpy", "warp", "taichi")
+DEVICES = ("cpu", "cuda")
+_DT_CACHE: dict = {}
+
+__all__ = ["make_integrator", "Integrator", "IntegrationError", "KernelError", "KernelInputs", "critical_time_steps"]
+
+
+def _harmonics(harmonics) -> list[int]:
+    if isinstance(harmonics, (int, np.integer)):
+        if harmonics < 0:
+            raise KernelError(f"harmonics: expected H >= 0, got {harmonics}")
+        return list(range(int(harmonics) + 1))
+    hs = [int(h) for h in harmonics]
+    if not hs or min(hs) < 0 or len(set(hs)) != len(hs):
+        raise KernelError(f"harmonics: expected H >= 0 or distinct non-negative integers, got {harmonics!r}")
+    return sorted(hs)
+
+
+def _damping(damping):
+    """(alpha, beta) from None, a (alpha, beta) pair or an object with .alpha and .beta (response.Rayleigh)."""
+    if damping is None:
+        return 0.0, 0.0
+    if hasattr(damping, "alpha") and hasattr(damping, "beta"):
+        a, b = damping.alpha, damping.beta
+    else:
+        try:
+            a, b = damping
+        except (TypeError, ValueError):
+            raise KernelError(f"damping: expected None, (alpha, beta) or Rayleigh(alpha, beta), got {damping!r}") from None
+    a, b = float(a), float(b)
+    if not (math.isfinite(a) and math.isfinite(b) and a >= 0 and b >= 0):
+        raise KernelError(f"damping: alpha and beta must be finite and >= 0, got alpha={a!r}, beta={b!r}")
+    return a, b
+
+
+def critical_time_steps(tab) -> dict[int, float]:
+    from .stability import critical_steps
+
+    return critical_steps(tab)
+
+
+def _cached_dt_critical(model, hs, omega, frame, beta, tab):
+    key = (id(model), tuple(hs), omega, frame, beta)
+    hit = _DT_CACHE.get(key)
+    if hit is None or hit[0] is not model:
+        hit = (model, critical_time_steps(tab))
+        _DT_CACHE[key] = hit
+    return hit[1]
+
+
+def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy", device="cpu", dt=None,
+                    safety=0.9, damping=None) -> Integrator:
+    """Explicit integrator of harmonics (H -> 0..H, or a list) at spin omega (rad/s).
+
+    dt None: safety * min over the harmonics of dt_critical (power iteration per harmonic); a dt above that
+    minimum is refused. damping: Rayleigh alpha M + beta K_h(Omega = 0) (beta lowers dt_critical).
+    Forces of ``step`` are sampled at the step midpoints (``Integrator.sample_times``).
+    """
+    if frame not in FRAMES:
+        raise KernelError(f"frame: expected 'lagrangian' or 'eulerian', got {frame!r}")
+    if backend not in BACKENDS:
+        raise KernelError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if device not in DEVICES:
+        raise KernelError(f"device: expected 'cpu' or 'cuda', got {device!r}")
+    if backend == "numpy" and device != "cpu":
+        raise KernelError("device: the numpy backend runs on the cpu only")
+    try:
+        omega = float(omega)
+    except (TypeError, ValueError):
+        raise KernelError(f"omega: expected a number (rad/s), got {omega!r}") from None
+    if not math.isfinite(omega):
+        raise KernelError(f"omega: must be finite, got {omega!r}")
+    if not (isinstance(safety, (int, float)) and 0 < safety <= 1):
+        raise KernelError(f"safety: expected 0 < safety <= 1, got {safety!r}")
+    if dt is not None and not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        raise KernelError(f"dt: expected a finite time step > 0 (s), got {dt!r}")
+    hs = _harmonics(harmonics)
+    alpha, beta = _damping(damping)
+    inp = kernel_inputs(model, hs)
+    tab = step_tables(inp, hs, omega, frame, 1.0, alpha, beta)
+    dtc = _cached_dt_critical(model, hs, omega, frame, beta, tab)
+    h_lim = min(dtc, key=dtc.get)
+    limit = dtc[h_lim]
+    if dt is None:
+        dt = safety * limit
+    elif dt > limit:
+        raise KernelError(f"dt: {dt:.6g} s is above the critical time step {limit:.6g} s (harmonic h = {h_lim}); "
+                          f"use dt <= {limit:.6g} s or leave dt unset for {safety} x that")
+    tab = with_dt(tab, float(dt))
+    if backend == "numpy":
+        from .reference import NumpyBackend
+
+        impl = NumpyBackend(tab)
+    elif backend == "warp":
+        from .warp_backend import WarpBackend
+
+        impl = WarpBackend(tab, device)
+    else:
+        from .taichi_backend import TaichiBackend
+
+        impl = TaichiBackend(tab, device)
+    return Integrator(impl, tab, hs, dtc, tab.codes, device, backend)

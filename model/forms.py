@@ -90,3 +90,30 @@ def stiffness_bases(q: PointData, D: np.ndarray) -> tuple[np.ndarray, np.ndarray
     Kab = np.einsum("eq,eqsi,eqsj->eij", w, Ba, DBb)
     return A, C, Kab - Kab.transpose(0, 2, 1)
 
+
+
+def _expand(m: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """(ne, nen, nen) scalar matrix (x) 3x3 block, as (ne, 3nen, 3nen) node-major."""
+    ne, nen = m.shape[0], m.shape[1]
+    return np.einsum("eij,ab->eiajb", m, block).reshape(ne, 3 * nen, 3 * nen)
+
+
+def geometric_stiffness_bases(q: PointData, stress: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Element A_g, C_g (symmetric), S_g (skew) of the geometric stiffness of an axisymmetric pre-stress.
+
+    stress (ne, nq, 4) = [s_rr, s_tt, s_zz, s_rz] at the quadrature points (s_rt = s_tz = 0). With the
+    harmonic fields u~ = N p~, u- = N p-, the energy pi/2 int s_ij H_ki H_kj r dr dz (see
+    ``model.prestress``) gives, with w = pi r |J| w_q and g = s_tt / r^2,
+      A_g = sum w [(s_rr N_r'N_r + s_zz N_z'N_z + s_rz (N_r'N_z + N_z'N_r)) (x) I + g N'N (x) E],
+      C_g = sum w g N'N (x) I,      S_g = sum w g N'N (x) (-2 J),
+    so that K_h,geo = [[A_g + h^2 C_g, h S_g], [-h S_g, A_g + h^2 C_g]] and K_0,geo = 2 A_g.
+    """
+    s_rr, s_tt, s_zz, s_rz = np.moveaxis(stress, -1, 0)
+    w = np.pi * q.r * q.wdet
+    grad = (np.einsum("eq,eqi,eqj->eij", w * s_rr, q.dNdr, q.dNdr)
+            + np.einsum("eq,eqi,eqj->eij", w * s_zz, q.dNdz, q.dNdz))
+    rz = np.einsum("eq,eqi,eqj->eij", w * s_rz, q.dNdr, q.dNdz)
+    grad += rz + rz.transpose(0, 2, 1)
+    hoop = np.einsum("eq,eqi,eqj->eij", w * s_tt / q.r**2, q.N, q.N)
+    A = _expand(grad, np.eye(3)) + _expand(hoop, E3)
+    return A, _expand(hoop, np.eye(3)), _expand(hoop, -2.0 * J3)

@@ -136,9 +136,6 @@ def check_polygon(poly: np.ndarray, where: str) -> np.ndarray:
     if (lengths <= 1e-12 * span).any():
         i = int(np.argmax(lengths <= 1e-12 * span))
         raise GeometryError(f"{where}: vertices {i} and {(i + 1) % len(poly)} coincide; remove the duplicate")
-    area = _signed_area(poly)
-    if abs(area) <= 1e-12 * span**2:
-        raise GeometryError(f"{where}: zero-area region (all vertices on one line); the polygon must enclose an area")
     n = len(poly)
     for i in range(n):
         for j in range(i + 1, n):
@@ -147,6 +144,9 @@ def check_polygon(poly: np.ndarray, where: str) -> np.ndarray:
             if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
                 raise GeometryError(f"{where}: self-intersecting polygon (edge {i}-{(i + 1) % n} crosses edge "
                                     f"{j}-{(j + 1) % n}); reorder the vertices so the boundary does not cross itself")
+    area = _signed_area(poly)  # after the crossing test: a symmetric bow-tie also has zero signed area
+    if abs(area) <= 1e-12 * span**2:
+        raise GeometryError(f"{where}: zero-area region (all vertices on one line); the polygon must enclose an area")
     return poly if area > 0 else poly[::-1].copy()
 
 

@@ -28,7 +28,8 @@ class Mesh:
 
     def nodes_on_segment(self, a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
         ab = b - a
-        t = np.clip((self.nodes - a) @ ab / (ab @ ab), 0.0, 1.0)
+        ab2 = ab @ ab  # 0 for a point (a == b): distance to a
+        t = np.clip((self.nodes - a) @ ab / ab2, 0.0, 1.0) if ab2 > 0 else np.zeros(len(self.nodes))
         d = np.hypot(*(a + t[:, None] * ab - self.nodes).T)
         return np.flatnonzero(d <= tol)
 

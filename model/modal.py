@@ -213,20 +213,39 @@ def _check_definite(model, h, omega, prestress, M, lam0):
             "lower the speed" + ("" if prestress else " or add the centrifugal pre-stress (--prestress)"))
 
 
-def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: float,
-                      prestress: bool = False, eulerian: bool = True) -> HarmonicSpectrum:
-    """Non-rotating, Lagrangian and (optionally) Eulerian eigenpairs of harmonic h below fmax."""
-    wmax = TWO_PI * fmax_hz
-    shift = 0.25 * wmax
+def _extended_band(h: int, omega: float, fmax_hz: float) -> float:
+    """The rotating and fixed-frame partners of the modes with f0 <= fmax lie below this (rad/s)."""
+    return 1.1 * TWO_PI * fmax_hz + 2.2 * h * omega
+
+
+def nonrotating_modes(model: AxisymmetricModel, h: int, fmax_hz: float, omega_max: float = 0.0):
+    """(omega^2, X) at rest for harmonic h, enough of them for ``harmonic_spectrum`` at any Omega <= omega_max."""
     M, _, K0 = model.lagrangian(h, 0.0)
-    wext = 1.1 * wmax + 2.2 * h * omega  # the rotating and fixed-frame partners of f0 <= fmax lie below this
+    wext = _extended_band(h, omega_max, fmax_hz)
     k = 16
     while True:  # non-rotating: Hermitian, omega^2 >= 0
-        lam, X0 = hermitian_modes(M, K0, k, shift)
+        lam, X0 = hermitian_modes(M, K0, k, 0.25 * TWO_PI * fmax_hz)
         if lam[-1] > wext**2 or k >= M.shape[0] - 2:
             break
         k *= 2
-    lam = np.clip(lam, 0.0, None)
+    return np.clip(lam, 0.0, None), X0
+
+
+def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: float,
+                      prestress: bool = False, eulerian: bool = True, at_rest=None) -> HarmonicSpectrum:
+    """Non-rotating, Lagrangian and (optionally) Eulerian eigenpairs of harmonic h below fmax.
+
+    at_rest: the (omega^2, X) of ``nonrotating_modes(model, h, fmax_hz, omega_max >= omega)``, reused
+    (a Campbell diagram solves the modes at rest once per harmonic).
+    """
+    wmax = TWO_PI * fmax_hz
+    shift = 0.25 * wmax
+    M = model.lagrangian(h, 0.0)[0]
+    wext = _extended_band(h, omega, fmax_hz)
+    lam, X0 = nonrotating_modes(model, h, fmax_hz, omega) if at_rest is None else at_rest
+    if lam[-1] <= wext**2 and len(lam) < M.shape[0] - 2:
+        raise AnalysisError(f"at_rest: the modes at rest reach {np.sqrt(lam[-1]):.4g} rad/s, below the "
+                            f"{wext:.4g} rad/s that Omega = {omega:g} needs; solve them for a higher omega_max")
     n_ext = int(np.sum(lam <= wext**2))
     keep = lam <= wmax**2
     _check_definite(model, h, omega, prestress, M, lam)
@@ -241,8 +260,13 @@ def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: f
             if np.abs(w.real).max() > limit or kk >= 2 * Mx.shape[0] - 2:
                 break
             kk *= 2
-        # an imaginary part that is not round-off marks a divergent (unstable) mode
-        growth = np.where(np.abs(w.imag) > 1e-6 * np.maximum(np.abs(w), 1e-3 * shift), np.abs(w.imag), 0.0)
+        # An imaginary part that is not round-off marks a divergent (unstable) mode. A free body's rigid
+        # modes are defective (Jordan) eigenvalues, which Arnoldi splits by ~1e-6 shift into a spurious
+        # complex pair; none can diverge at rest (K >= 0), and at speed only the rigid-body subspace can
+        # (K - Omega^2 B is checked definite on the elastic modes), at rates O(Omega).
+        wi = np.abs(w.imag)
+        real_part = wi <= np.maximum(1e-6 * np.abs(w), 1e-5 * shift)
+        growth = np.where(real_part | (omega == 0), 0.0, wi)
         X = np.where(growth > 0, X, X.real)
         w = np.array([w[j].real if growth[j] > 0 else rayleigh_omega(Mx, Wx, Kx, X[:, j].real, w[j].real)
                       for j in range(len(w))])
@@ -250,8 +274,7 @@ def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: f
             order = np.argsort(w)
             w, X, growth = w[order], X[:, order], growth[order]
             zero = np.abs(w) <= 1e-6 * shift
-            nz = int(zero.sum())
-            keep = (w > 1e-6 * shift) | (zero & (np.cumsum(zero) <= (nz + 1) // 2))
+            keep = (w > 1e-6 * shift) | _independent(X, zero)
             w, X, growth = np.abs(w[keep]), X[:, keep], growth[keep]
         order = np.argsort(np.abs(w))
         return w[order], X[:, order], growth[order]
@@ -265,6 +288,24 @@ def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: f
     return spec
 
 
+def _independent(X, sel):
+    """Half of the columns of X marked by sel, chosen linearly independent (pivoted QR).
+
+    A real h = 0 system returns each zero or purely imaginary mode twice (a Jordan pair or a conjugate
+    pair with nearly parallel vectors); keeping the first half in sort order could keep one rigid
+    mode twice and drop another.
+    """
+    from scipy.linalg import qr
+
+    out = np.zeros(len(sel), bool)
+    idx = np.flatnonzero(sel)
+    if len(idx):
+        Z = X[:, idx] / np.linalg.norm(X[:, idx], axis=0)
+        _, _, piv = qr(Z, mode="economic", pivoting=True)
+        out[idx[piv[: (len(idx) + 1) // 2]]] = True
+    return out
+
+
 def _whirl(w_signed: float, h: int) -> str:
     if h == 0:
         return "-"
@@ -275,17 +316,30 @@ def pair_modes(spec: HarmonicSpectrum, omega: float, wmax: float) -> list[dict]:
     """Match every non-rotating mode of h to its rotating (fw/bw) and Eulerian partners by shape."""
     h, M = spec.h, spec.M
     out = []
-    groups = [("-", np.ones(len(spec.omegaL), bool))] if h == 0 else \
-        [("fw", spec.omegaL < 0), ("bw", spec.omegaL >= 0)]
-    for name, sel in groups:
-        idx = np.flatnonzero(sel)
-        if len(idx) == 0 or len(spec.omega0) == 0:
-            continue
-        mac = mass_mac(M, spec.X0, spec.XL[:, idx])
+    # Rigid parents (a free body) first, over all rotating modes: at speed both partners of a rigid
+    # h >= 1 mode travel backward (a translation fixed in space is seen at omega_L = +Omega).
+    rigid = spec.omega0 <= 1e-4 * wmax
+    taken = np.zeros(len(spec.omegaL), bool)
+    parents = np.flatnonzero(rigid)
+    if len(parents) and len(spec.omegaL):
+        rows = np.repeat(parents, 1 if h == 0 else 2)
+        mac = mass_mac(M, spec.X0[:, rows], spec.XL)
         r, c = linear_sum_assignment(-mac)
         for i, j in zip(r, c):
-            out.append(dict(h=h, parent=i, w0=spec.omega0[i], wL=spec.omegaL[idx[j]], jL=idx[j], mac_L=mac[i, j],
-                            whirl=name, growth=spec.growthL[idx[j]]))
+            taken[j] = True
+            out.append(dict(h=h, parent=rows[i], w0=spec.omega0[rows[i]], wL=spec.omegaL[j], jL=j, mac_L=mac[i, j],
+                            whirl=_whirl(spec.omegaL[j], h), growth=spec.growthL[j]))
+    groups = [("-", ~taken)] if h == 0 else [("fw", (spec.omegaL < 0) & ~taken), ("bw", (spec.omegaL >= 0) & ~taken)]
+    elastic = np.flatnonzero(~rigid)
+    for name, sel in groups:
+        idx = np.flatnonzero(sel)
+        if len(idx) == 0 or len(elastic) == 0:
+            continue
+        mac = mass_mac(M, spec.X0[:, elastic], spec.XL[:, idx])
+        r, c = linear_sum_assignment(-mac)
+        for i, j in zip(r, c):
+            out.append(dict(h=h, parent=elastic[i], w0=spec.omega0[elastic[i]], wL=spec.omegaL[idx[j]], jL=idx[j],
+                            mac_L=mac[i, j], whirl=name, growth=spec.growthL[idx[j]]))
     if spec.omegaE is not None and out:
         XL = spec.XL[:, [o["jL"] for o in out]]
         mac = mass_mac(M, XL, spec.XE)
@@ -351,8 +405,9 @@ def run_modes(model: AxisymmetricModel, omega: float, harmonics=range(0, 9), fma
     modes = []
     for i, o in enumerate(rows, 1):
         wE = o.get("wE", np.nan)
-        modes.append(Mode(index=i, h=o["h"], f0_hz=o["w0"] / TWO_PI, whirl=o["whirl"], fL_hz=abs(o["wL"]) / TWO_PI,
+        rigid = bool(o["w0"] <= 1e-4 * scale)  # its omega_0 is sqrt(round-off): reported as 0
+        modes.append(Mode(index=i, h=o["h"], f0_hz=0.0 if rigid else o["w0"] / TWO_PI, whirl=o["whirl"], fL_hz=abs(o["wL"]) / TWO_PI,
                           fE_hz=abs(wE) / TWO_PI, fE_whirl="-" if o["h"] == 0 else ("fw" if wE < 0 else "bw"),
                           mac_L=float(o["mac_L"]), mac_E=float(o.get("mac_E", np.nan)),
-                          rigid=bool(o["w0"] <= 1e-4 * scale), growth_rate=float(o["growth"])))
+                          rigid=rigid, growth_rate=float(o["growth"])))
     return ModesResult(omega, prestress, modes, harmonics, fmax_hz, model.n)

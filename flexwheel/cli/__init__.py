@@ -12,6 +12,13 @@ import sys
 # subcommand name -> module (imported lazily, so `flexwheel modes` never imports warp or rerun)
 COMMANDS = {
     "modes": "flexwheel.cli.modes",
+    "gauges": "flexwheel.cli.gauges",
+    "response": "flexwheel.cli.response",
+    "sweep": "flexwheel.cli.sweep",
+    "campbell": "flexwheel.cli.campbell",
+    "geometry": "flexwheel.cli.geometry",
+    "simulate": "flexwheel.cli.simulate",
+    "view": "flexwheel.cli.view",
 }
 
 

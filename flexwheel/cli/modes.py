@@ -1,7 +1,7 @@
 """flexwheel modes: the paper's Table 1 (non-rotating, rotating-frame and fixed-frame frequencies)."""
 from __future__ import annotations
 
-from flexwheel.cli.common import add_geometry_argument, finite_float, load_model, omega_of, parse_harmonics
+from flexwheel.cli.common import add_geometry_argument, finite_float, omega_of, parse_harmonics
 
 HELP = "natural frequencies in the rotating and fixed frames (the paper's Table 1)"
 
@@ -17,13 +17,21 @@ def add_arguments(p) -> None:
     p.add_argument("--json", metavar="PATH", help="write the table as JSON")
 
 
+def load_geometry_of(args):
+    from flexwheel.model.geometry import default_geometry, load_geometry
+
+    return load_geometry(args.geometry) if args.geometry else default_geometry()
+
+
 def run(args) -> int:
     from flexwheel.model.modal import AnalysisError, run_modes
+    from flexwheel.model.system import assemble_model
 
     if not args.fmax > 0:
         raise AnalysisError(f"fmax: must be > 0 Hz, got {args.fmax:g}")
-    model = load_model(args)
-    omega = omega_of(args, model.geometry)
+    geo = load_geometry_of(args)
+    omega = omega_of(args, geo)  # validated before the mesher runs
+    model = assemble_model(geo)
     result = run_modes(model, omega, args.harmonics, args.fmax, prestress=args.prestress)
     print(result.table())
     if args.json:

@@ -1,0 +1,95 @@
+"""flexwheel campbell: Campbell diagram in the rotating and fixed frames (the paper's Fig. 4a/4b)."""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from flexwheel.cli.common import add_geometry_argument, finite_float, load_model, parse_harmonics
+
+HELP = "Campbell diagram: rotating- and fixed-frame frequencies against speed, modes tracked by shape"
+
+
+def speed_range(text: str) -> np.ndarray:
+    """'start:stop:count' -> count equally spaced values from start to stop inclusive (>= 0, finite).
+
+    Errors are raised as argparse.ArgumentTypeError; argparse prefixes them with the option's name."""
+    if True:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f"{name}: expected start:stop:count, e.g. 0:300:16, got {text!r}")
+        try:
+            start, stop = float(parts[0]), float(parts[1])
+            count = int(parts[2])
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name}: start and stop must be numbers and count an integer, got {text!r}") from None
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise argparse.ArgumentTypeError(f"{name}: start and stop must be finite, got {text!r}")
+        if start < 0:
+            raise argparse.ArgumentTypeError(f"{name}: speeds must be >= 0, got start = {start:g}")
+        if count < 2:
+            raise argparse.ArgumentTypeError(f"{name}: count must be >= 2 (both ends are included), got {count}")
+        if not stop > start:
+            raise argparse.ArgumentTypeError(f"{name}: stop must be larger than start, got {start:g}:{stop:g}")
+        return np.linspace(start, stop, count)
+
+    return parse
+
+
+def add_arguments(p) -> None:
+    add_geometry_argument(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--speeds-kmh", type=speed_range("--speeds-kmh"), default=np.linspace(0.0, 300.0, 16),
+                   metavar="START:STOP:COUNT", help="vehicle speeds in km/h, count values inclusive (default 0:300:16)")
+    g.add_argument("--omegas", type=speed_range("--omegas"), metavar="START:STOP:COUNT",
+                   help="wheelset angular velocities in rad/s instead (for a body without rolling_radius)")
+    p.add_argument("--harmonics", type=parse_harmonics, default=list(range(9)), help="nodal diameters, e.g. 0-8 (default)")
+    p.add_argument("--fmax", type=finite_float("fmax"), default=3000.0, help="highest non-rotating frequency, Hz (default 3000)")
+    p.add_argument("--prestress", action="store_true", help="add the geometric stiffness of the centrifugal pre-stress")
+    p.add_argument("--png", metavar="OUT", help="write the two-panel figure (PNG)")
+    p.add_argument("--json", metavar="OUT", help="write the tracked curves as JSON")
+
+
+def run(args) -> int:
+    from flexwheel.model.campbell import run_campbell
+    from flexwheel.model.modal import AnalysisError
+    from flexwheel.model.system import omega_from_speed
+
+    if not args.fmax > 0:
+        raise AnalysisError(f"fmax: must be > 0 Hz, got {args.fmax:g}")
+    model = load_model(args)
+    if args.omegas is not None:
+        omegas = args.omegas
+    else:
+        rr = model.geometry.rolling_radius
+        if rr is None:
+            raise AnalysisError("speeds-kmh: the geometry has no rolling_radius; give --omegas in rad/s instead")
+        omegas = omega_from_speed(args.speeds_kmh, rr)
+    result = run_campbell(model, omegas, args.harmonics, args.fmax, prestress=args.prestress)
+    print(campbell_table(result))
+    if args.json:
+        result.to_json(args.json)
+        print(f"wrote {args.json}")
+    if args.png:
+        result.plot(args.png)
+        print(f"wrote {args.png}")
+    return 0
+
+
+def campbell_table(result) -> str:
+    """One line per tracked curve: label and its frequencies at the lowest and highest speed."""
+    if result.speed_kmh is not None:
+        lo, hi, unit = result.speed_kmh[0], result.speed_kmh[-1], "km/h"
+    else:
+        lo, hi, unit = result.omega_rad_s[0], result.omega_rad_s[-1], "rad/s"
+    lines = [f"Campbell diagram: {len(result.curves)} curves, {len(result.omega_rad_s)} speeds "
+             f"{lo:g}..{hi:g} {unit}, {result.n_dofs} dofs" + (", with pre-stress" if result.prestress else ""),
+             "{:>3} {:>5} {:>10} {:>11} {:>11} {:>11} {:>11} {:>8}".format(
+                 "h", "whirl", "f0", f"fL@{lo:g}", f"fL@{hi:g}", f"fE@{lo:g}", f"fE@{hi:g}", "min MAC")]
+    for c in result.curves:
+        mac = np.asarray(c["mac_L"], float)
+        lines.append(f"{c['h']:3d} {c['whirl']:>5} {c['f0_hz']:10.2f} {c['fL_hz'][0]:11.2f} {c['fL_hz'][-1]:11.2f} "
+                     f"{c['fE_hz'][0]:11.2f} {c['fE_hz'][-1]:11.2f} {np.nanmin(mac) if np.isfinite(mac).any() else np.nan:8.4f}")
+    return "\n".join(lines)

@@ -1,0 +1,66 @@
+"""flexwheel geometry: write the default geometry as a template, or mesh a geometry and draw it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+HELP = "write the default geometry as a commented TOML template, or mesh a geometry, summarise and draw it"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("file", nargs="?", metavar="FILE", help="TOML geometry file (default: the built-in wheelset)")
+    p.add_argument("--write", metavar="FILE", help="write the default wheelset as a commented template to FILE")
+    p.add_argument("--force", action="store_true", help="with --write: overwrite an existing file")
+    p.add_argument("--png", metavar="OUT", help="draw the mesh with constraints, contacts and gauges marked")
+
+
+def body_mass(mesh, rho: float) -> float:
+    """Mass of the body of revolution, 2 pi int rho r dA (kg), by the element quadrature."""
+    from flexwheel.model.elements import quadrature
+
+    q = quadrature(mesh.nodes[mesh.elements], mesh.order)
+    return float(2 * np.pi * rho * np.sum(q.r * q.wdet))
+
+
+def summary(geo, mesh, fixed) -> str:
+    dofs = ", ".join(f"{c}: {int(np.sum(fixed % 3 == i))}" for i, c in enumerate(("r", "theta", "z")))
+    return "\n".join([
+        f"geometry {geo.name}",
+        f"  nodes {mesh.n_nodes}, elements {len(mesh.elements)} (order {mesh.order}, "
+        f"T{3 if mesh.order == 1 else 6}), dofs {mesh.n_dofs} (3 per node, per harmonic)",
+        f"  mass {body_mass(mesh, geo.material.rho):.3f} kg",
+        f"  constrained dofs {len(fixed)} ({dofs})" if len(fixed) else "  constrained dofs 0 (a free body)",
+        f"  contacts {len(geo.contacts)}, gauges {len(geo.gauges)}, rolling radius "
+        + ("-" if geo.rolling_radius is None else f"{geo.rolling_radius:g} m"),
+    ])
+
+
+def write_template(path: str, force: bool) -> None:
+    from flexwheel.model.geometry import GeometryError, default_template
+
+    out = Path(path)
+    if out.exists() and not force:
+        raise GeometryError(f"--write: {str(out)!r} already exists; pass --force to overwrite it")
+    out.write_text(default_template())
+
+
+def run(args) -> int:
+    from flexwheel.model.geometry import default_geometry, load_geometry
+    from flexwheel.model.mesh import constrained_dofs, mesh_geometry
+
+    if args.write:
+        write_template(args.write, args.force)
+        print(f"wrote {args.write}")
+        if not args.png and not args.file:
+            return 0
+    geo = load_geometry(args.file) if args.file else default_geometry()
+    mesh = mesh_geometry(geo)
+    fixed = constrained_dofs(geo, mesh)
+    print(summary(geo, mesh, fixed))
+    if args.png:
+        from flexwheel.viz.mesh import plot_mesh
+
+        plot_mesh(geo, mesh, args.png, np.unique(fixed // 3))
+        print(f"wrote {args.png}")
+    return 0

@@ -1,0 +1,203 @@
+"""The explicit integrator shared by all backends: time step, loads, constraints, energy, NaN location.
+
+Scheme (per harmonic, lumped mass): position Verlet (drift-kick-drift) with the velocity-dependent terms
+implicit-midpoint (Cayley) in the kick:
+    u_{n+1/2} = u_n + dt/2 v_n
+    M (v_{n+1} - v_n) / dt = F(t_{n+1/2}) - K u_{n+1/2} - (Omega G + ... + alpha M)(v_n + v_{n+1}) / 2 - beta K_el v_n
+    u_{n+1} = u_{n+1/2} + dt/2 v_{n+1}
+The backends keep (u_{n+1/2}, v_n) on the device, so one step is one pass over the matrices. Without damping and
+force the scheme conserves exactly E = 1/2 v'(M - dt^2/4 K) v + 1/2 u'K u (K symmetric, the velocity term
+skew w.r.t. M), so the skew gyroscopic / Eulerian coupling neither destabilises nor pumps energy; E is
+positive definite (stable) for dt < 2 / omega_max of M^-1 K, whatever Omega G.
+Forces: sample k of ``step(n, forces)`` is the contact load [Q, Y] at the step's midpoint t + (k + 1/2) dt
+(``sample_times``).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .operators import KernelError, StepTables, local_basis
+
+LIMIT = 1.0e20  # |u| or |v| above this (m, m/s) is reported as an overflow
+BLOCK = 256  # steps between finiteness checks
+
+
+class IntegrationError(RuntimeError):
+    """The state became non-finite or overflowed; names the step and harmonic where it started."""
+
+
+def projectors(tab: StepTables, codes_unique) -> np.ndarray:
+    """(ncls, 6, 6) T T+ of every constraint class (the admissible part of a node's 6-vector)."""
+    out = []
+    for code in codes_unique:
+        Tb = local_basis(int(code))
+        out.append(np.zeros((6, 6)) if Tb.shape[1] == 0 else Tb @ np.linalg.solve(Tb.T @ Tb, Tb.T))
+    return np.array(out)
+
+
+def to6(X, N, nh):
+    """(n, nh, 2) dof-major -> (N, nh, 6) node vectors [r~, theta~, z~, r-, theta-, z-]."""
+    return X.reshape(N, 3, nh, 2).transpose(0, 2, 3, 1).reshape(N, nh, 6)
+
+
+def from6(Y, N, nh):
+    return Y.reshape(N, nh, 2, 3).transpose(0, 3, 1, 2).reshape(3 * N, nh, 2)
+
+
+def elastic_force(tab: StepTables, mats, X) -> np.ndarray:
+    """K_h [P~; P-] of every harmonic from one SpMM pass of A, C, S over X (n, nh, 2)."""
+    A, C, S = mats
+    n, nh, _ = X.shape
+    Xf = X.reshape(n, 2 * nh)
+    Ya, Yc, Ys = ((M @ Xf).reshape(n, nh, 2) for M in (A, C, S))
+    h = tab.harmonics
+    out = np.empty_like(X)
+    out[..., 0] = Ya[..., 0] + h * h * Yc[..., 0] + h * Ys[..., 1]
+    out[..., 1] = Ya[..., 1] + h * h * Yc[..., 1] - h * Ys[..., 0]
+    return out
+
+
+def effective_force(tab: StepTables, mats, X) -> np.ndarray:
+    """K_eff X: elastic K_h plus the lumped -Omega^2 B / Eulerian terms (m D6), (n, nh, 2)."""
+    N, nh = tab.n_nodes, tab.nh
+    x6 = to6(X, N, nh)
+    d6 = np.empty_like(x6)
+    for k in range(nh):
+        d6[:, k] = tab.mass[:, None] * (x6[:, k] @ tab.D6[k].T)
+    return elastic_force(tab, mats, X) + from6(d6, N, nh)
+
+
+def csr_mats(tab: StepTables):
+    n = 3 * tab.n_nodes
+    return tuple(sp.csr_array((v, tab.indices, tab.indptr), shape=(n, n)) for v in (tab.a, tab.c, tab.s))
+
+
+class Integrator:
+    """Explicit time integration of all harmonics together (see module docstring). Built by make_integrator."""
+
+    def __init__(self, backend, tab: StepTables, harmonics, dt_critical: dict, codes_unique, device: str, name: str):
+        self._b = backend
+        self._tab = tab
+        self.harmonics = list(harmonics)
+        self.H = max(self.harmonics)
+        self.dt = tab.dt
+        self.dt_critical = dict(dt_critical)
+        self.frame = tab.frame
+        self.omega = tab.omega
+        self.device = device
+        self.backend = name
+        self._proj = projectors(tab, codes_unique)
+        self._mats = csr_mats(tab)
+        self._t0 = 0.0
+        self._steps = 0
+        self.set_state(np.zeros((self.H + 1, 2, 3 * tab.n_nodes)), np.zeros((self.H + 1, 2, 3 * tab.n_nodes)))
+
+    # -- time -------------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self._t0 + self._steps * self.dt
+
+    def sample_times(self, n_steps: int) -> np.ndarray:
+        """Times at which ``step`` expects its force samples: the step midpoints t + (k + 1/2) dt."""
+        return self.t + (np.arange(n_steps) + 0.5) * self.dt
+
+    # -- state ------------------------------------------------------------------------------------
+    def _internal(self, U):
+        U = np.asarray(U, float)
+        shape = (self.H + 1, 2, 3 * self._tab.n_nodes)
+        if U.shape != shape:
+            raise KernelError(f"state: expected shape {shape} ([h][cos, sin][dof]), got {U.shape}")
+        if not np.isfinite(U).all():
+            raise KernelError("state: contains non-finite values")
+        X = np.ascontiguousarray(U[self.harmonics].transpose(2, 0, 1))  # (n, nh, 2)
+        N, nh = self._tab.n_nodes, self._tab.nh
+        x6 = to6(X, N, nh)
+        P = self._proj[self._tab.cls]  # (N, nh, 6, 6)
+        return from6(np.einsum("ikab,ikb->ika", P, x6), N, nh)
+
+    def _external(self, X):
+        out = np.zeros((self.H + 1, 2, X.shape[0]))
+        out[self.harmonics] = X.transpose(1, 2, 0)
+        return out
+
+    def set_state(self, U, V, t: float | None = None) -> None:
+        """Displacements and velocities (H+1, 2, 3N) = [h][cos, sin][dof] at time t (kept if None).
+
+        Components that the constraints forbid are projected out (clamps, axis conditions, h = 0 sin)."""
+        u, v = self._internal(U), self._internal(V)
+        if t is not None:
+            if not np.isfinite(t):
+                raise KernelError(f"t: must be finite, got {t!r}")
+            self._t0, self._steps = float(t), 0
+        self._b.set(np.ascontiguousarray(u + 0.5 * self.dt * v), np.ascontiguousarray(v))
+
+    def _state_internal(self):
+        uh, v = self._b.get()
+        return uh - 0.5 * self.dt * v, v
+
+    def state(self):
+        """(U, V), each (H+1, 2, 3N), at time ``t``."""
+        u, v = self._state_internal()
+        return self._external(u), self._external(v)
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def _check_forces(self, n_steps, forces):
+        if not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise KernelError(f"n_steps: expected an integer >= 0, got {n_steps!r}")
+        nc = self._tab.n_contacts
+        if forces is None:
+            return np.zeros((n_steps, nc, 2))
+        f = np.asarray(forces, dtype=np.float64)
+        if f.shape != (n_steps, nc, 2):
+            raise KernelError(f"forces: expected shape ({n_steps}, {nc}, 2) = (n_steps, n_contacts, [Q, Y]), got {f.shape}")
+        if not np.isfinite(f).all():
+            k = int(np.argmax(~np.isfinite(f).reshape(n_steps, -1).all(axis=1)))
+            raise KernelError(f"forces: sample {k} is not finite")
+        return np.ascontiguousarray(f)
+
+    def step(self, n_steps: int, forces=None) -> None:
+        """Advance n_steps steps; forces (n_steps, n_contacts, 2) = [Q, Y] (N) at ``sample_times(n_steps)``."""
+        f = self._check_forces(n_steps, forces)
+        done = 0
+        while done < n_steps:
+            m = min(BLOCK, n_steps - done)
+            taus = self.sample_times(m)
+            self._b.snapshot()
+            self._b.advance(f[done:done + m], taus)
+            if not self._b.ok():
+                self._locate(f[done:done + m], taus)
+            self._steps += m
+            done += m
+
+    def _locate(self, f, taus):
+        """Replay the failed block one step at a time from its start and name the first bad step/harmonic."""
+        self._b.restore()
+        for j in range(len(taus)):
+            self._b.advance(f[j:j + 1], taus[j:j + 1])
+            if not self._b.ok():
+                uh, v = self._b.get()
+                bad = ~(np.isfinite(uh) & np.isfinite(v) & (np.abs(uh) < LIMIT) & (np.abs(v) < LIMIT))
+                k = int(np.flatnonzero(bad.any(axis=(0, 2)))[0])
+                h = self.harmonics[k]
+                raise IntegrationError(
+                    f"state non-finite or above {LIMIT:g} at step {self._steps + j + 1} (t = {taus[j] + 0.5 * self.dt:.9g} s), "
+                    f"first in harmonic h = {h}; dt = {self.dt:.6g} s, dt_critical(h = {h}) = {self.dt_critical[h]:.6g} s")
+        raise IntegrationError("state check failed but the step-by-step replay found no bad step")  # pragma: no cover
+
+    # -- energy -----------------------------------------------------------------------------------
+    def energy(self) -> dict:
+        """Kinetic, potential and total energy (J), h = 0 weighted 2 (its 2 pi), plus the scheme's invariant.
+
+        The potential includes that of the constant centrifugal load Omega^2 c0 (Eq. 25), -2 u_0' Omega^2 c0 / 2.
+        ``discrete`` = total - dt^2/8 v'K v is conserved exactly by the undamped, unforced scheme. In the
+        Eulerian frame K includes the -Omega^2 h^2 M terms, so this is the fixed-frame Hamiltonian."""
+        u, v = self._state_internal()
+        w = np.where(self._tab.harmonics == 0, 2.0, 1.0)[None, :, None]
+        m = np.repeat(self._tab.mass, 3)[:, None, None]
+        kin = 0.5 * float(np.sum(w * m * v * v))
+        h0 = self._tab.harmonics == 0
+        work = 2.0 * float(np.sum(u[:, h0, 0] * self._tab.fc0[:, None]))  # potential of the constant Omega^2 c0 / 2
+        pot = 0.5 * float(np.sum(w * u * effective_force(self._tab, self._mats, u))) - work
+        vkv = float(np.sum(w * v * effective_force(self._tab, self._mats, v)))
+        return {"kinetic": kin, "potential": pot, "total": kin + pot, "discrete": kin + pot - self.dt**2 / 8 * vkv}

@@ -1,0 +1,278 @@
+"""Backend-independent tables of the explicit step (Eqs. 25-26 rotating frame, 34-35 fixed frame).
+
+All harmonics share one sparsity pattern: the elastic force of harmonic h on its cos/sin columns is
+    K_h [P~; P-] = [(A + h^2 C) P~ + h S P-;  (A + h^2 C) P- - h S P~],
+so one pass of the CSR rows of A, C, S (union pattern, three value arrays) over the (dof, harmonic, cs)
+state serves every harmonic. The h = 0 equation (25)/(35) is divided by 2: M a + Omega G v + (A - Omega^2 B) u
+= (F + Omega^2 c0) / 2, i.e. the general form with h = 0 and half the force.
+
+With the lumped mass (``model.lumped()``: diagonal m per node, B = M E, G = 2 M J) every per-node term is
+m times a 6x6 matrix on the node's [r~, theta~, z~, r-, theta-, z-]:
+- velocity (skew, per unit mass): W6 = Omega (2 J (+) 2 J)  [+ 2 h Omega [[0, I], [-I, 0]] Eulerian, Eq. 34]
+  [+ alpha I for mass-proportional damping];
+- displacement: D6 = -Omega^2 (E (+) E)  [Eulerian: -Omega^2 (E + h^2 I) on the diagonal blocks,
+  +-2 h Omega^2 J off the diagonal: the -Omega^2 [[B + h^2 M, -h G], [h G, B + h^2 M]] of Eq. 34].
+Constraints (clamps, the axis conditions of ``model.free_dofs``/``real_reduction``, the unused sin column
+of h = 0) give each (node, harmonic) a local basis T (6 x k) of its admissible motions; the implicit
+midpoint (Cayley) kick of the velocity term is solved in that basis, so a node's update is
+    v' = Av v + dt / m * Af R,   Av = T P (I - dt/2 Wr) T+,  Af = T P (T'T)^-1 T',  P = (I + dt/2 Wr)^-1,
+with Wr = (T'T)^-1 T' W6 T. Av, Af depend only on (constraint class, h): a small table.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+R, T, Z = 0, 1, 2
+J3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+E3 = np.diag([1.0, 1.0, 0.0])
+I3 = np.eye(3)
+FRAMES = ("lagrangian", "eulerian")
+
+
+class KernelError(ValueError):
+    """A request the time integrator cannot carry out (bad parameter), named by field."""
+
+
+@dataclass
+class KernelInputs:
+    """What the kernels need from a lumped AxisymmetricModel; savable without gmsh (``save``/``load``)."""
+
+    node_mass: np.ndarray  # (N,)
+    radius: np.ndarray  # (N,) node r
+    A: sp.csr_array
+    C: sp.csr_array
+    S: sp.csr_array
+    c0: np.ndarray  # (3N,)
+    free: dict  # h -> free dofs (model.free_dofs(h))
+    axis_nodes: np.ndarray
+    loads: np.ndarray  # (3N, n_contacts, 2): generalised force of unit Q (f = (-1, 0, 0)) and unit Y (0, 0, 1)
+
+    @property
+    def n(self) -> int:
+        return 3 * len(self.node_mass)
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_mass)
+
+    @property
+    def n_contacts(self) -> int:
+        return self.loads.shape[1]
+
+    def save(self, path) -> None:
+        free = {f"free_{h}": v for h, v in self.free.items()}
+        arrs = {}
+        for name in "ACS":
+            Mx = getattr(self, name)
+            arrs.update({f"{name}_data": Mx.data, f"{name}_indices": Mx.indices, f"{name}_indptr": Mx.indptr})
+        np.savez(path, node_mass=self.node_mass, radius=self.radius, c0=self.c0, axis_nodes=self.axis_nodes,
+                 loads=self.loads, **arrs, **free)
+
+    @classmethod
+    def load(cls, path) -> "KernelInputs":
+        d = np.load(path)
+        n = 3 * len(d["node_mass"])
+        mats = {k: sp.csr_array((d[f"{k}_data"], d[f"{k}_indices"], d[f"{k}_indptr"]), shape=(n, n)) for k in "ACS"}
+        free = {int(k[5:]): d[k] for k in d.files if k.startswith("free_")}
+        return cls(d["node_mass"], d["radius"], mats["A"], mats["C"], mats["S"], d["c0"], free, d["axis_nodes"],
+                   d["loads"])
+
+    def free_dofs(self, h: int) -> np.ndarray:
+        if h not in self.free:
+            raise KernelError(f"harmonics: h = {h} was not saved with these kernel inputs (saved: {sorted(self.free)})")
+        return self.free[h]
+
+
+def kernel_inputs(model, harmonics) -> KernelInputs:
+    """KernelInputs of a (lumped) model; the mass must be diagonal (HRZ lumping, ``model.lumped()``)."""
+    if isinstance(model, KernelInputs):
+        return model
+    Md = model.M.diagonal()
+    if abs(model.M - sp.diags_array(Md)).sum() > 0:
+        raise KernelError("model: the explicit kernels need the lumped (diagonal) mass; pass model.lumped()")
+    m = Md[0::3]
+    if not (np.allclose(Md[1::3], m) and np.allclose(Md[2::3], m)):
+        raise KernelError("model: the lumped mass must be the same for the three components of a node")
+    nodes = model.mesh.nodes
+    contacts = np.asarray(model.geometry.contacts, float).reshape(-1, 2)
+    loads = np.zeros((model.n, len(contacts), 2))
+    for c, p in enumerate(contacts):
+        loads[:, c, 0] = model.point_force(p, (-1.0, 0.0, 0.0))
+        loads[:, c, 1] = model.point_force(p, (0.0, 0.0, 1.0))
+    return KernelInputs(m.copy(), nodes[:, 0].copy(), model.A.tocsr(), model.C.tocsr(), model.S.tocsr(),
+                        np.asarray(model.c0, float).copy(), {h: model.free_dofs(h) for h in harmonics},
+                        np.asarray(model.axis_nodes), loads)
+
+
+def union_csr(A, C, S):
+    """(indptr, indices, a, c, s): A, C, S on their union sparsity pattern (int32 indices)."""
+    n = A.shape[0]
+    P = (abs(A) + abs(C) + abs(S)).tocsr()
+    P.sort_indices()
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(P.indptr))
+    keys = rows * n + P.indices
+
+    def on_pattern(X):
+        X = X.tocoo()
+        out = np.zeros(P.nnz)
+        np.add.at(out, np.searchsorted(keys, X.row.astype(np.int64) * n + X.col), X.data)
+        return out
+
+    return P.indptr.astype(np.int32), P.indices.astype(np.int32), on_pattern(A), on_pattern(C), on_pattern(S)
+
+
+def velocity_generator(h: int, omega: float, frame: str, alpha: float) -> np.ndarray:
+    """W6 (per unit mass) on [r~, theta~, z~, r-, theta-, z-]: M^-1 (Omega G + ...) + alpha I."""
+    W = np.zeros((6, 6))
+    W[:3, :3] = W[3:, 3:] = 2.0 * omega * J3
+    if frame == "eulerian":
+        W[:3, 3:] = 2.0 * h * omega * I3
+        W[3:, :3] = -2.0 * h * omega * I3
+    return W + alpha * np.eye(6)
+
+
+def displacement_terms(h: int, omega: float, frame: str) -> np.ndarray:
+    """D6 (per unit mass): the lumped -Omega^2 B (Eq. 26) or -Omega^2 [[B + h^2 M, -h G], [h G, B + h^2 M]] (Eq. 34)."""
+    D = np.zeros((6, 6))
+    w2 = omega * omega
+    if frame == "eulerian":
+        D[:3, :3] = D[3:, 3:] = -w2 * (E3 + h * h * I3)
+        D[:3, 3:] = 2.0 * h * w2 * J3
+        D[3:, :3] = -2.0 * h * w2 * J3
+    else:
+        D[:3, :3] = D[3:, 3:] = -w2 * E3
+    return D
+
+
+def local_basis(code: int) -> np.ndarray:
+    """T (6 x k) of a constraint class: bits 0-2 free r/theta/z, bit 3 axis tie at h = 1, bit 4 h = 0 (no sin)."""
+    cols = []
+    if code & 8:  # h = 1 on the axis: p~_theta = p-_r, p-_theta = -p~_r, u_z = 0
+        a = np.zeros(6); a[0] = 1.0; a[4] = -1.0
+        b = np.zeros(6); b[3] = 1.0; b[1] = 1.0
+        cols = [a, b]
+    else:
+        for s in (0,) if code & 16 else (0, 1):
+            for c in range(3):
+                if code & (1 << c):
+                    e = np.zeros(6); e[3 * s + c] = 1.0
+                    cols.append(e)
+    return np.array(cols).T.reshape(6, len(cols))
+
+
+def kick_matrices(Tb: np.ndarray, W6: np.ndarray, dt: float):
+    """(Av, Af) of the implicit-midpoint kick in the basis Tb (see module docstring)."""
+    if Tb.shape[1] == 0:
+        return np.zeros((6, 6)), np.zeros((6, 6))
+    TtT_inv = np.linalg.inv(Tb.T @ Tb)
+    Tplus = TtT_inv @ Tb.T
+    Wr = Tplus @ W6 @ Tb
+    Ik = np.eye(Tb.shape[1])
+    P = np.linalg.inv(Ik + 0.5 * dt * Wr)
+    return Tb @ P @ (Ik - 0.5 * dt * Wr) @ Tplus, Tb @ P @ Tplus
+
+
+def constraint_codes(inp: KernelInputs, harmonics) -> np.ndarray:
+    """(N, nh) class code of every (node, harmonic) from the model's free dofs and axis conditions."""
+    N = inp.n_nodes
+    codes = np.zeros((N, len(harmonics)), dtype=np.int64)
+    axis = np.zeros(N, bool)
+    axis[inp.axis_nodes] = True
+    for k, h in enumerate(harmonics):
+        free = np.zeros(inp.n, bool)
+        free[inp.free_dofs(h)] = True
+        f3 = free.reshape(N, 3)
+        code = f3[:, 0] * 1 + f3[:, 1] * 2 + f3[:, 2] * 4
+        if h == 1:
+            tied = axis & f3[:, 0]
+            code = np.where(tied, 8, code)
+        if h == 0:
+            code = code | 16
+        codes[:, k] = code
+    return codes
+
+
+@dataclass
+class StepTables:
+    """Everything a backend needs for one (model, Omega, harmonics, frame, dt, damping)."""
+
+    harmonics: np.ndarray  # (nh,) float h values
+    omega: float
+    frame: str
+    dt: float
+    alpha: float
+    beta: float
+    indptr: np.ndarray
+    indices: np.ndarray
+    a: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
+    mass: np.ndarray  # (N,)
+    cls: np.ndarray  # (N, nh) int32 class index
+    Av: np.ndarray  # (ncls, nh, 6, 6)
+    Af: np.ndarray
+    D6: np.ndarray  # (nh, 6, 6)
+    load_index: np.ndarray  # (N,) int32, -1 = no load on the node
+    load_table: np.ndarray  # (nl, 3, n_contacts, 2)
+    fc0: np.ndarray  # (3N,) Omega^2 c0 / 2 (h = 0 only)
+    lagrangian: int
+    codes: np.ndarray  # (ncls,) constraint code of each class (``local_basis``)
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.mass)
+
+    @property
+    def nh(self) -> int:
+        return len(self.harmonics)
+
+    @property
+    def n_contacts(self) -> int:
+        return self.load_table.shape[2]
+
+    def bytes_per_step(self) -> int:
+        """Fewest bytes one step must move: CSR once, state uh and v read and written once, mass, classes."""
+        n = 3 * self.n_nodes
+        csr = self.indices.nbytes + self.indptr.nbytes + 3 * self.a.nbytes
+        state = 4 * n * self.nh * 2 * 8
+        return int(csr + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
+
+
+def step_tables(inp: KernelInputs, harmonics, omega: float, frame: str, dt: float, alpha: float, beta: float):
+    hs = list(harmonics)
+    indptr, indices, a, c, s = union_csr(inp.A, inp.C, inp.S)
+    codes = constraint_codes(inp, hs)
+    uniq, inv = np.unique(codes, return_inverse=True)
+    cls = inv.reshape(codes.shape).astype(np.int32)
+    Av, Af = kick_tables(uniq, hs, omega, frame, alpha, dt)
+    D6 = np.stack([displacement_terms(h, omega, frame) for h in hs])
+    loaded = np.flatnonzero(np.abs(inp.loads).reshape(inp.n_nodes, -1).sum(axis=1) > 0)
+    load_index = np.full(inp.n_nodes, -1, dtype=np.int32)
+    load_index[loaded] = np.arange(len(loaded), dtype=np.int32)
+    table = inp.loads.reshape(inp.n_nodes, 3, inp.n_contacts, 2)[loaded].copy()
+    return StepTables(np.array(hs, float), float(omega), frame, float(dt), float(alpha), float(beta), indptr, indices,
+                      a, c, s, inp.node_mass.astype(float), cls, Av, Af, D6, load_index, table,
+                      0.5 * omega**2 * inp.c0, int(frame == "lagrangian"), uniq)
+
+
+def kick_tables(codes, hs, omega, frame, alpha, dt):
+    """(Av, Af), each (ncls, nh, 6, 6), of every constraint class and harmonic."""
+    Av = np.zeros((len(codes), len(hs), 6, 6))
+    Af = np.zeros_like(Av)
+    for ci, code in enumerate(codes):
+        Tb = local_basis(int(code))
+        for k, h in enumerate(hs):
+            Av[ci, k], Af[ci, k] = kick_matrices(Tb, velocity_generator(h, omega, frame, alpha), dt)
+    return Av, Af
+
+
+def with_dt(tab: StepTables, dt: float) -> StepTables:
+    """The same tables for another time step (only the kick matrices change)."""
+    from dataclasses import replace
+
+    hs = [int(h) for h in tab.harmonics]
+    Av, Af = kick_tables(tab.codes, hs, tab.omega, tab.frame, tab.alpha, dt)
+    return replace(tab, dt=float(dt), Av=Av, Af=Af)

@@ -1,0 +1,184 @@
+"""Campbell diagrams: shape tracking across speed, both frames, Eq. (39) along every curve, the CLI."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from flexwheel.cli import main
+from flexwheel.model.campbell import run_campbell
+from flexwheel.model.modal import TWO_PI, AnalysisError
+from flexwheel.model.system import omega_from_speed
+
+RR = 0.4265
+SPEEDS = omega_from_speed(np.linspace(0.0, 300.0, 6), RR)
+SIGN = {"fw": 1, "bw": -1, "-": 0}
+
+
+@pytest.fixture(scope="module")
+def campbell(coarse_wheelset):
+    return run_campbell(coarse_wheelset, SPEEDS, harmonics=range(0, 4), fmax_hz=1200.0)
+
+
+def test_every_curve_is_tracked_at_every_speed_with_continuous_shape(campbell):
+    assert len(campbell.curves) > 10
+    for c in campbell.curves:
+        assert np.isfinite(c["fL_hz"]).all() and np.isfinite(c["fE_hz"]).all(), c
+        # shape continuity: the mass-MAC between successive speeds (at speed 0: to the mode at rest)
+        assert np.min(c["mac_L"]) > 0.99, (c["h"], c["whirl"], c["f0_hz"], c["mac_L"])
+        # the fixed-frame eigenvector is the rotating-frame one (Eq. 39 in the complex form)
+        assert np.min(c["mac_E"]) > 0.999999, (c["h"], c["whirl"], c["f0_hz"], c["mac_E"])
+
+
+def test_at_rest_forward_and_backward_coincide_with_f0(campbell):
+    assert campbell.omega_rad_s[0] == 0.0
+    labels = {(c["h"], round(c["f0_hz"], 6)): set() for c in campbell.curves}
+    for c in campbell.curves:
+        labels[(c["h"], round(c["f0_hz"], 6))].add(c["whirl"])
+        assert c["fL_hz"][0] == pytest.approx(c["f0_hz"], rel=1e-9)
+        assert c["fE_hz"][0] == pytest.approx(c["f0_hz"], rel=1e-9)
+    for (h, _), whirls in labels.items():
+        assert whirls == ({"-"} if h == 0 else {"fw", "bw"})
+
+
+def test_eulerian_curve_is_lagrangian_shifted_by_h_omega(campbell):
+    """Eq. (39): f_E = |f_L -+ h Omega / 2 pi| along each tracked curve (both solved independently)."""
+    W = campbell.omega_rad_s
+    for c in campbell.curves:
+        est = np.abs(np.asarray(c["fL_hz"]) + SIGN[c["whirl"]] * c["h"] * W / TWO_PI)
+        np.testing.assert_allclose(c["fE_hz"], est, rtol=1e-9, atol=0)
+        # a forward wave is forward in the fixed frame as well
+        if c["whirl"] == "fw":
+            assert set(c["fE_whirl"]) == {"fw"}
+
+
+def test_fixed_frame_crossing_is_followed_by_shape(campbell):
+    """In the fixed frame the forward branch of a lower mode crosses the backward branch of a higher mode
+    of the same h (the near-degenerate symmetric/antisymmetric wheel pair); each branch keeps its shape,
+    so each still satisfies Eq. (39), whereas ordering the fixed-frame spectrum by frequency would swap them."""
+    crossings = 0
+    for h in (2, 3):
+        fw = [c for c in campbell.curves if c["h"] == h and c["whirl"] == "fw"]
+        bw = [c for c in campbell.curves if c["h"] == h and c["whirl"] == "bw"]
+        for a in fw:
+            for b in bw:
+                d = np.asarray(a["fE_hz"]) - np.asarray(b["fE_hz"])
+                if a["f0_hz"] < b["f0_hz"] and d[0] < 0 < d[-1]:
+                    crossings += 1
+                    assert np.all(np.diff(a["fE_hz"]) > 0) and np.all(np.diff(b["fE_hz"]) < 0)
+    assert crossings >= 2
+
+
+def test_large_speed_steps_follow_the_same_modes_as_small_steps(coarse_wheelset):
+    """Tracking over 2 big steps picks the same branch for every curve as over 10 small ones."""
+    fine = run_campbell(coarse_wheelset, np.linspace(0.0, SPEEDS[-1], 11), harmonics=[1, 2], fmax_hz=800.0)
+    coarse = run_campbell(coarse_wheelset, np.linspace(0.0, SPEEDS[-1], 3), harmonics=[1, 2], fmax_hz=800.0)
+    assert [(c["h"], c["whirl"]) for c in fine.curves] == [(c["h"], c["whirl"]) for c in coarse.curves]
+    for a, b in zip(fine.curves, coarse.curves):
+        assert a["f0_hz"] == pytest.approx(b["f0_hz"], rel=1e-9)
+        np.testing.assert_allclose(np.asarray(a["fL_hz"])[::5], b["fL_hz"], rtol=1e-8)
+        np.testing.assert_allclose(np.asarray(a["fE_hz"])[::5], b["fE_hz"], rtol=1e-8)
+
+
+def test_result_serialises_and_plots(campbell, tmp_path):
+    d = campbell.to_dict()
+    assert d["speed_kmh"] == pytest.approx(np.linspace(0.0, 300.0, 6).tolist())
+    assert set(d["curves"][0]) >= {"h", "whirl", "f0_hz", "fL_hz", "fE_hz"}
+    campbell.to_json(tmp_path / "c.json")
+    assert json.loads((tmp_path / "c.json").read_text())["curves"][3] == d["curves"][3]
+    campbell.plot(tmp_path / "c.png")
+    assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_free_body_rigid_translation_is_fixed_in_space(free_shaft):
+    """A free shaft's rigid h = 1 translations: seen from the track they stand still (f_E = 0), seen from
+    the rotating body they turn backward once per revolution (f_L = Omega / 2 pi)."""
+    W = np.array([0.0, 50.0, 100.0])
+    res = run_campbell(free_shaft, W, harmonics=[0, 1], fmax_hz=2000.0)
+    rigid1 = [c for c in res.curves if c["rigid"] and c["h"] == 1]
+    assert len(rigid1) == 4 and all(c["f0_hz"] == 0.0 for c in rigid1)
+    fixed_in_space = [c for c in rigid1 if np.all(np.abs(c["fE_hz"]) <= 1e-6 * W[-1] / TWO_PI)]
+    assert len(fixed_in_space) >= 2
+    for c in fixed_in_space:
+        assert c["whirl"] == "bw"
+        np.testing.assert_allclose(c["fL_hz"], W / TWO_PI, rtol=1e-6, atol=1e-9)
+    elastic = [c for c in res.curves if not c["rigid"]]
+    assert elastic and all(np.isfinite(c["fL_hz"]).all() and c["f0_hz"] > 100.0 for c in elastic)
+
+
+@pytest.mark.parametrize("omegas, field", [([0.0, math.nan], "finite"), ([0.0, -1.0], ">= 0"),
+                                           ([10.0, 5.0], "increase")])
+def test_bad_speeds_are_refused_before_any_solve(coarse_wheelset, omegas, field):
+    with pytest.raises(AnalysisError, match=f"speeds: .*{field}"):
+        run_campbell(coarse_wheelset, omegas, harmonics=[0])
+
+
+# ---- command line -------------------------------------------------------------------------------------
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def write_toml(d: dict, path) -> None:
+    """Minimal TOML writer for the test geometries (scalars, tables, arrays of tables)."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, (dict, list))]
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines += [f"[{k}]"] + [f"{a} = {_toml_value(b)}" for a, b in v.items()]
+        elif isinstance(v, list):
+            for item in v:
+                lines += [f"[[{k}]]"] + [f"{a} = {_toml_value(b)}" for a, b in item.items()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.fixture(scope="module")
+def shaft_file(tmp_path_factory):
+    from conftest import shaft_dict
+
+    d = dict(shaft_dict(size=0.025), rolling_radius=0.05)
+    path = tmp_path_factory.mktemp("geo") / "shaft.toml"
+    write_toml(d, path)
+    return path
+
+
+def test_cli_campbell_json_and_png(shaft_file, tmp_path, capsys):
+    out, png = tmp_path / "c.json", tmp_path / "c.png"
+    rc = main(["campbell", "--geometry", str(shaft_file), "--speeds-kmh", "0:20:3", "--harmonics", "0-2",
+               "--fmax", "2500", "--json", str(out), "--png", str(png)])
+    assert rc == 0
+    d = json.loads(out.read_text())
+    assert {"omega_rad_s", "speed_kmh", "curves", "harmonics", "fmax_hz"} <= set(d)
+    assert d["speed_kmh"] == pytest.approx([0.0, 10.0, 20.0])
+    assert d["omega_rad_s"] == pytest.approx([0.0, 10 / 3.6 / 0.05, 20 / 3.6 / 0.05])
+    assert d["curves"] and all({"h", "whirl", "f0_hz", "fL_hz", "fE_hz"} <= set(c) for c in d["curves"])
+    assert {c["h"] for c in d["curves"]} == {0, 1}  # this shaft's first h = 2 mode lies above 2.5 kHz
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert "Campbell diagram" in capsys.readouterr().out
+
+
+def test_cli_modes_json_keys(shaft_file, tmp_path):
+    out = tmp_path / "m.json"
+    assert main(["modes", "--geometry", str(shaft_file), "--omega", "50", "--harmonics", "0-1", "--fmax", "2500",
+                 "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["omega_rad_s"] == 50.0
+    assert d["modes"]
+    for m in d["modes"]:
+        assert {"h", "f0_hz", "whirl", "fL_hz", "fE_hz"} <= set(m)
+        assert m["whirl"] in ({"-"} if m["h"] == 0 else {"fw", "bw"})
+
+
+@pytest.mark.parametrize("bad", ["0:300", "a:300:16", "0:300:1", "-10:300:4", "0:nan:4", "0:inf:4", "300:0:4",
+                                 "0:300:2.5"])
+def test_cli_bad_speeds_exit_2_naming_the_option(bad, capsys):
+    with pytest.raises(SystemExit) as err:
+        main(["campbell", f"--speeds-kmh={bad}"])
+    assert err.value.code == 2
+    assert "--speeds-kmh" in capsys.readouterr().err
