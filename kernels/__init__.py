@@ -64,12 +64,13 @@ def _cached_dt_critical(model, hs, omega, frame, beta, tab):
 
 
 def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy", device="cpu", dt=None,
-                    safety=0.9, damping=None) -> Integrator:
+                    safety=0.9, damping=None, dt_critical=None) -> Integrator:
     """Explicit integrator of harmonics (H -> 0..H, or a list) at spin omega (rad/s).
 
     dt None: safety * min over the harmonics of dt_critical (power iteration per harmonic); a dt above that
     minimum is refused. damping: Rayleigh alpha M + beta K_h(Omega = 0) (beta lowers dt_critical).
     Forces of ``step`` are sampled at the step midpoints (``Integrator.sample_times``).
+    dt_critical: {h: dt} from an earlier integrator of the same system (skips the power iterations).
     """
     if frame not in FRAMES:
         raise KernelError(f"frame: expected 'lagrangian' or 'eulerian', got {frame!r}")
@@ -93,7 +94,13 @@ def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy"
     alpha, beta = _damping(damping)
     inp = kernel_inputs(model, hs)
     tab = step_tables(inp, hs, omega, frame, 1.0, alpha, beta)
-    dtc = _cached_dt_critical(model, hs, omega, frame, beta, tab)
+    if dt_critical is not None:
+        missing = [h for h in hs if h not in dt_critical]
+        if missing:
+            raise KernelError(f"dt_critical: no value for harmonics {missing}")
+        dtc = {h: float(dt_critical[h]) for h in hs}
+    else:
+        dtc = _cached_dt_critical(model, hs, omega, frame, beta, tab)
     h_lim = min(dtc, key=dtc.get)
     limit = dtc[h_lim]
     if dt is None:

@@ -32,8 +32,11 @@ I3 = np.eye(3)
 FRAMES = ("lagrangian", "eulerian")
 
 
-class KernelError(ValueError):
-    """A request the time integrator cannot carry out (bad parameter), named by field."""
+from flexwheel.model.modal import AnalysisError
+
+
+class KernelError(AnalysisError):
+    """A request the time integrator cannot carry out (bad parameter), named by field (a ValueError)."""
 
 
 @dataclass

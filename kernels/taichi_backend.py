@@ -13,7 +13,7 @@ import taichi as ti
 from .integrator import BLOCK, LIMIT
 from .operators import StepTables
 
-UNROLL = 16
+UNROLL = 4
 _ARCH = {"value": None}
 f64 = ti.f64
 nd1 = ti.types.ndarray(dtype=f64, ndim=1)

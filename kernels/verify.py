@@ -91,7 +91,7 @@ def _tones(nu: float, lateral: float = 0.0):
 def _load(taus, nu, lateral=0.0):
     """(n, 2, 2) [Q, Y] on both contacts at the sample times."""
     f = np.zeros((len(taus), 2, 2))
-    f[:, :, 0] = (Q0 + (Q1 * np.cos(nu * taus) if nu else 0.0))[:, None]
+    f[:, :, 0] = (Q0 + Q1 * np.cos(nu * taus) if nu else np.full(len(taus), Q0))[:, None]
     f[:, :, 1] = lateral
     return f
 

@@ -152,7 +152,7 @@ def _d(model, x):
     return out
 
 
-def _damping_matrix(h, w, damping, M, K0):
+def _damping_matrix(w, damping, M, K0):
     """i w C term (reduced), or None."""
     if damping is None:
         return None
@@ -195,7 +195,7 @@ def solve_harmonic(model, h: int, omega: float, terms: dict, frame: str, damping
     for w, f in terms.items():
         we = w - h * omega if eul else w  # Eq. (34) is Eq. (26) seen at w - h Omega
         L = (K + we * W - we * we * M).tocsc()
-        Cw = _damping_matrix(h, w, damping, M, K0)
+        Cw = _damping_matrix(w, damping, M, K0)
         b = T.T @ _dh(model, f)
         if Cw is not None:
             L = (L + Cw).tocsc()
@@ -366,6 +366,8 @@ class ReducedHarmonic:
     and the static responses L(0)^-1 b (the contact load) and L(0)^-1 c' (the gauge functional), so the
     quasi-static part truncated with the high modes is recovered; the reduced operator
     Kr + w Wr - w^2 I (+ i w Cr) is dense and small, and the rotating-frame eigenfrequencies follow from it.
+    ``modes`` = (omega_0^2, X) from ``non_rotating_modes`` reuses one modal basis over several speeds
+    (it is speed-independent); f_cut_hz is then only the cut-off those modes were computed for.
     """
 
     def __init__(self, model, point, omega: float, f_cut_hz: float, contact: int = 0, damping=None, modes=None):

@@ -60,6 +60,11 @@ def test_modes_are_elastic_stable_and_paired(table_300):
         assert fw.fE_whirl == "fw" and bw.fE_whirl == "bw"
         assert fw.fE_hz > bw.fE_hz
         assert fw.fE_hz - bw.fE_hz == pytest.approx(2 * h * omega / TWO_PI + fw.fL_hz - bw.fL_hz, rel=1e-9)
+    # The paper's trend fw fL < f0 < bw fL is the sign of the Coriolis split -Omega x'G^x / x'Mx (tested
+    # against perturbation theory below); it is not universal, so it is reported, not asserted.
+    against = [(h, round(f0, 2)) for (h, f0), ms in pairs.items()
+               if not (next(m for m in ms if m.whirl == "fw").fL_hz < f0 < next(m for m in ms if m.whirl == "bw").fL_hz)]
+    print(f"fw fL < f0 < bw fL holds for {len(pairs) - len(against)} of {len(pairs)} pairs; not for {against}")
 
 
 @pytest.fixture(scope="module")

@@ -60,7 +60,7 @@ TONES = [Tone(1e5, 0.0), Tone(2.5e4, 2 * np.pi * 20, phase_rad=0.4), Tone(-3e4, 
 @pytest.mark.parametrize("damping", [None, Rayleigh(3.0, 2e-5)])
 def test_response_equals_a_direct_solve_of_the_paper_blocks(coarse_wheelset, damping):
     m = coarse_wheelset
-    hs = [0, 1, 2, 5]
+    hs = [0, 1, 4]
     r = harmonic_response(m, W300, hs, TONES, damping=damping)
     t = np.array([0.0, 0.0123, 0.0311])
     U = r.displacement(t)

@@ -58,8 +58,11 @@ def plot_sweep(d: dict, path, n_labels: int = 12) -> None:
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for k, (v, r) in enumerate(zip(d["speeds_kmh"], d["ratio"])):
         ax.semilogy(f, np.asarray(r, float), color=colors[k % len(colors)], label=f"{v:g} km/h")
-        res = [x for x in d["resonances"] if x["speed"] == k][:n_labels]
-        for x in res:
+        res = []
+        for x in (x for x in d["resonances"] if x["speed"] == k):
+            if all(abs(x["nu_hz"] - y["nu_hz"]) > 1.0 for y in res):  # a fw/bw pair at rest: one label
+                res.append(x)
+        for x in res[:n_labels]:
             ax.axvline(x["nu_hz"], color=colors[k % len(colors)], lw=0.5, ls=":")
             ax.annotate(f"m{x['mode']} h{x['h']} {x['whirl']}\n{x['relation'].replace('omega_L', 'wL').replace('Omega', 'W')}",
                         (x["nu_hz"], 1.0), xytext=(2, 10 + 26 * k), textcoords="offset points", fontsize=6,

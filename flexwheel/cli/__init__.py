@@ -19,6 +19,7 @@ COMMANDS = {
     "geometry": "flexwheel.cli.geometry",
     "simulate": "flexwheel.cli.simulate",
     "view": "flexwheel.cli.view",
+    "verify": "flexwheel.cli.verify",
 }
 
 

@@ -14,36 +14,33 @@ HELP = "Campbell diagram: rotating- and fixed-frame frequencies against speed, m
 def speed_range(text: str) -> np.ndarray:
     """'start:stop:count' -> count equally spaced values from start to stop inclusive (>= 0, finite).
 
-    Errors are raised as argparse.ArgumentTypeError; argparse prefixes them with the option's name."""
-    if True:
-        parts = text.split(":")
-        if len(parts) != 3:
-            raise argparse.ArgumentTypeError(f"{name}: expected start:stop:count, e.g. 0:300:16, got {text!r}")
-        try:
-            start, stop = float(parts[0]), float(parts[1])
-            count = int(parts[2])
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name}: start and stop must be numbers and count an integer, got {text!r}") from None
-        if not (math.isfinite(start) and math.isfinite(stop)):
-            raise argparse.ArgumentTypeError(f"{name}: start and stop must be finite, got {text!r}")
-        if start < 0:
-            raise argparse.ArgumentTypeError(f"{name}: speeds must be >= 0, got start = {start:g}")
-        if count < 2:
-            raise argparse.ArgumentTypeError(f"{name}: count must be >= 2 (both ends are included), got {count}")
-        if not stop > start:
-            raise argparse.ArgumentTypeError(f"{name}: stop must be larger than start, got {start:g}:{stop:g}")
-        return np.linspace(start, stop, count)
-
-    return parse
+    argparse prefixes the errors with the option's name (--speeds-kmh or --omegas) and exits with 2.
+    """
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected start:stop:count, e.g. 0:300:16, got {text!r}")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+        count = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"start and stop must be numbers and count an integer, got {text!r}") from None
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise argparse.ArgumentTypeError(f"start and stop must be finite, got {text!r}")
+    if start < 0:
+        raise argparse.ArgumentTypeError(f"speeds must be >= 0, got start = {start:g}")
+    if count < 2:
+        raise argparse.ArgumentTypeError(f"count must be >= 2 (both ends are included), got {count}")
+    if not stop > start:
+        raise argparse.ArgumentTypeError(f"stop must be larger than start, got {start:g}:{stop:g}")
+    return np.linspace(start, stop, count)
 
 
 def add_arguments(p) -> None:
     add_geometry_argument(p)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--speeds-kmh", type=speed_range("--speeds-kmh"), default=np.linspace(0.0, 300.0, 16),
+    g.add_argument("--speeds-kmh", type=speed_range, default=np.linspace(0.0, 300.0, 16),
                    metavar="START:STOP:COUNT", help="vehicle speeds in km/h, count values inclusive (default 0:300:16)")
-    g.add_argument("--omegas", type=speed_range("--omegas"), metavar="START:STOP:COUNT",
+    g.add_argument("--omegas", type=speed_range, metavar="START:STOP:COUNT",
                    help="wheelset angular velocities in rad/s instead (for a body without rolling_radius)")
     p.add_argument("--harmonics", type=parse_harmonics, default=list(range(9)), help="nodal diameters, e.g. 0-8 (default)")
     p.add_argument("--fmax", type=finite_float("fmax"), default=3000.0, help="highest non-rotating frequency, Hz (default 3000)")

@@ -65,7 +65,7 @@ def add_arguments(p) -> None:
     p.add_argument("--q1", type=finite_float("q1"), default=2.5e4, help="sinusoidal amplitude, N (default 25e3)")
     p.add_argument("--freq-hz", type=finite_float("freq-hz"), default=20.0, help="excitation frequency, Hz (default 20)")
     p.add_argument("--layout", type=int, default=16, help="gauges per bridge: 1, 2, 4, 8 or 16 (default 16)")
-    p.add_argument("--revolutions", type=finite_float("revolutions"), default=3.0, help="duration in wheel revolutions (default 3)")
+    p.add_argument("--revolutions", type=finite_float("revolutions"), default=3.0, help="duration in wheel revolutions, rounded to whole excitation periods (default 3; at rest: periods)")
     p.add_argument("--samples", type=int, default=3000, help="time samples (default 3000)")
     p.add_argument("--zeta", type=finite_float("zeta"), help="modal damping ratio (default: undamped, as the paper)")
     add_instrument_arguments(p)
@@ -111,7 +111,9 @@ def compute(model, speed_kmh, q0, q1, freq_hz, layout_n, point, contact, H, revo
     nu = 2 * np.pi * freq_hz
     resp = harmonic_response(model, omega, hs, [Tone(q0, 0.0, contact=contact), Tone(q1, nu, contact=contact)],
                              damping=damping, jobs=2)
-    duration = revolutions * 2 * np.pi / omega if omega > 0 else revolutions / freq_hz
+    # a whole number of excitation periods (about `revolutions` turns), so that the mean of Qa is Q0
+    periods = max(1, round(revolutions * freq_hz * 2 * np.pi / omega)) if omega > 0 else max(1, round(revolutions))
+    duration = periods / freq_hz
     t = np.linspace(0.0, duration, samples)
     S1, S2 = bridge_channels(resp.gauge_amplitudes(point, t), layout)
     qm = measured_force(S1, S2, gain)

@@ -1,0 +1,187 @@
+"""Speed of the explicit step: steps/s and achieved bytes/s for the default wheelset at H = 8, 16, 32.
+
+    python benchmarks/bench_kernels.py prepare --out .bench/default.npz      # here: mesh (gmsh) + dt_critical
+    python benchmarks/bench_kernels.py run --mesh .bench/default.npz --device cuda --backends warp,taichi,numpy
+
+``prepare`` meshes the default geometry and saves the mesh and the critical time step of every harmonic
+(power iteration, Lagrangian frame at 300 km/h); ``run`` assembles the model from the saved mesh without
+gmsh and times each backend, the NumPy/SciPy reference on the same machine in the same call, and the card's
+device-to-device copy bandwidth (wp.copy of a large array, bytes read + written). Bytes of a step: the
+union CSR of A, C, S once (int32 column + 3 float64 values per entry, row pointers), the state
+(u_{n+1/2}, v) read and written once (4 x 3N x (H+1) x 2 float64), node masses, class and load indices.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OMEGA = 195.39  # 300 km/h on the default wheelset
+
+
+def prepare(out: str, H: int) -> None:
+    from flexwheel.kernels import make_integrator
+    from flexwheel.model.geometry import default_geometry
+    from flexwheel.model.system import assemble_model
+
+    model = assemble_model(default_geometry())
+    it = make_integrator(model.lumped(), OMEGA, H, backend="numpy")
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, nodes=model.mesh.nodes, elements=model.mesh.elements, order=model.mesh.order,
+             dtc_h=np.array(list(it.dt_critical)), dtc=np.array(list(it.dt_critical.values())))
+    print(json.dumps({f"h={h}": dt for h, dt in it.dt_critical.items()}, indent=0))
+
+
+def load_model(path: str):
+    from flexwheel.model.geometry import default_geometry
+    from flexwheel.model.mesh import Mesh
+    from flexwheel.model.system import assemble_model
+
+    d = np.load(path)
+    mesh = Mesh(d["nodes"], d["elements"], int(d["order"]))
+    dtc = dict(zip((int(h) for h in d["dtc_h"]), (float(x) for x in d["dtc"])))
+    return assemble_model(default_geometry(), mesh).lumped(), dtc
+
+
+def copy_bandwidth(device: str, reps: int = 20) -> float:
+    """Bytes (read + written) per second of wp.copy between two device arrays, median of reps."""
+    import warp as wp
+
+    wp.init()
+    n = (2 << 30 if device.startswith("cuda") else 256 << 20) // 8
+    a = wp.array(np.random.default_rng(0).standard_normal(1 << 20).repeat(n >> 20), dtype=wp.float64, device=device)
+    b = wp.zeros(n, dtype=wp.float64, device=device)
+    wp.copy(b, a)
+    wp.synchronize_device(device)
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        wp.copy(b, a)
+        wp.synchronize_device(device)
+        times.append(time.perf_counter() - t)
+    return 2 * n * 8 / float(np.median(times))
+
+
+def sync(backend: str, device: str) -> None:
+    if backend == "warp":
+        import warp as wp
+
+        wp.synchronize_device("cuda:0" if device == "cuda" else "cpu")
+    elif backend == "taichi":
+        import taichi as ti
+
+        ti.sync()
+
+
+def time_backend(model, dtc, H, backend, device, min_time=2.0):
+    """(steps/s, integrator) after a warm-up block (compilation and graph capture kept out)."""
+    from flexwheel.kernels import make_integrator
+
+    dt = 0.9 * min(dtc[h] for h in range(H + 1))
+    it = make_integrator(model, OMEGA, H, backend=backend, device=device, dt=dt, dt_critical=dtc)
+    rng = np.random.default_rng(1)
+    it.set_state(rng.standard_normal((H + 1, 2, model.n)) * 1e-6, rng.standard_normal((H + 1, 2, model.n)) * 1e-3)
+    block = 256 if backend != "numpy" else 4
+    it.step(block, np.full((block, 2, 2), 1e5))
+    sync(backend, device)
+    n, el = 0, 0.0
+    t0 = time.perf_counter()
+    while el < min_time:
+        it.step(block, np.full((block, 2, 2), 1e5))
+        n += block
+        sync(backend, device)
+        el = time.perf_counter() - t0
+    return n / el, it
+
+
+def agreement(model, dtc, H, backend, device, n=256):
+    """Max relative difference of (U, V) from the numpy reference after n steps (same start, same loads)."""
+    from flexwheel.kernels import make_integrator
+
+    dt = 0.9 * min(dtc[h] for h in range(H + 1))
+    rng = np.random.default_rng(2)
+    U = rng.standard_normal((H + 1, 2, model.n)) * 1e-6
+    V = rng.standard_normal((H + 1, 2, model.n)) * 1e-3
+    F = rng.uniform(0, 1, (n, 2, 2)) * 1e5
+    out = []
+    for be, dev in (("numpy", "cpu"), (backend, device)):
+        it = make_integrator(model, OMEGA, H, backend=be, device=dev, dt=dt, dt_critical=dtc)
+        it.set_state(U, V, t=0.0)
+        it.step(n, F)
+        out.append(it.state())
+    return max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(*out))
+
+
+def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None) -> None:
+    model, dtc = load_model(mesh)
+    try:
+        bw = copy_bandwidth("cuda:0" if device == "cuda" else "cpu")
+    except ImportError:
+        bw = float("nan")
+    lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
+             f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
+             f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s", "",
+             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy (256 steps at H=8, 16 else) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
+    for H in Hs:
+        ref, _ = time_backend(model, dtc, H, "numpy", "cpu", min_time=3.0)
+        for be in backends:
+            dev = "cpu" if be == "numpy" else device
+            sps, it = (ref, None) if be == "numpy" else time_backend(model, dtc, H, be, dev)
+            if it is None:
+                from flexwheel.kernels import make_integrator
+
+                it = make_integrator(model, OMEGA, H, backend="numpy", dt=0.9 * min(dtc[h] for h in range(H + 1)),
+                                     dt_critical=dtc)
+            nb = it._tab.bytes_per_step()
+            diff = 0.0 if be == "numpy" else agreement(model, dtc, H, be, dev, n=256 if H <= 8 else 16)
+            row = dict(H=H, backend=be, device=dev, steps_per_s=sps, bytes_per_step=nb, gbs=sps * nb / 1e9,
+                       frac_copy=sps * nb / bw, speedup=sps / ref, diff=diff)
+            rows.append(row)
+            lines.append(f"| {H} | {be} | {dev} | {sps:,.0f} | {nb / 1e6:.1f} | {row['gbs']:.0f} | "
+                         f"{100 * row['frac_copy']:.0f} % | {row['speedup']:,.0f} | {diff:.1e} |")
+            print(lines[-1], flush=True)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if out:
+        Path(out).write_text(text)
+        Path(out).with_suffix(".json").write_text(json.dumps({"copy_bandwidth": bw, "rows": rows}, indent=1))
+
+
+def device_name(device: str) -> str:
+    if device != "cuda":
+        return "cpu"
+    import warp as wp
+
+    wp.init()
+    return wp.get_device("cuda:0").name
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("prepare")
+    a.add_argument("--out", default=".bench/default.npz")
+    a.add_argument("--H", type=int, default=32)
+    b = sub.add_parser("run")
+    b.add_argument("--mesh", default=".bench/default.npz")
+    b.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    b.add_argument("--backends", default="numpy,warp")
+    b.add_argument("--H", default="8,16,32")
+    b.add_argument("--out")
+    args = p.parse_args(argv)
+    if args.cmd == "prepare":
+        prepare(args.out, args.H)
+    else:
+        run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""Explicit time integrators (kernels/): operators, stability, energy, constraints, backends, frequency domain."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from flexwheel.kernels import IntegrationError, KernelError, make_integrator
+from flexwheel.kernels import verify as V
+from flexwheel.kernels.frames import fixed_to_rotating, rotating_to_fixed
+from flexwheel.kernels.integrator import LIMIT, effective_force
+from flexwheel.kernels.stability import reduced_pair
+
+H = 3
+
+
+@pytest.fixture(scope="module")
+def vmodel():
+    return V.verification_model(0.08, 1)
+
+
+@pytest.fixture(scope="module")
+def omega(vmodel):
+    return V.omega_of(vmodel, 300.0)
+
+
+def _random_state(model, H, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((H + 1, 2, model.n)) * 1e-5, rng.standard_normal((H + 1, 2, model.n)) * 1e-2
+
+
+def _have(mod):
+    try:
+        __import__(mod)
+        return True
+    except ImportError:
+        return False
+
+
+@pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
+def test_effective_stiffness_is_the_papers_K(vmodel, omega, frame):
+    """One SpMM pass + per-node terms == K of Eqs. (25)/(26)/(34)/(35) from model.real_blocks, every h."""
+    it = make_integrator(vmodel, omega, H, frame=frame)
+    rng = np.random.default_rng(1)
+    X = rng.standard_normal((vmodel.n, H + 1, 2))
+    KX = effective_force(it._tab, it._mats, X)
+    for h in range(H + 1):
+        K = vmodel.real_blocks(h, omega, frame)[2]
+        if h == 0:
+            np.testing.assert_allclose(2 * KX[:, 0, 0], K @ X[:, 0, 0], rtol=0, atol=1e-12 * abs(K @ X[:, 0, 0]).max())
+        else:
+            ref = K @ np.concatenate([X[:, h, 0], X[:, h, 1]])
+            got = np.concatenate([KX[:, h, 0], KX[:, h, 1]])
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * abs(ref).max())
+
+
+def test_critical_step_matches_lanczos(vmodel, omega):
+    """Power iteration (dt_critical) against scipy eigsh of the reduced K_eff, M (same constraints)."""
+    it = make_integrator(vmodel, omega, H)
+    for k in range(H + 1):
+        K, m = reduced_pair(it._tab, k)
+        d = sp.diags_array(1 / np.sqrt(m))
+        lam = spla.eigsh((d @ K @ d).tocsc(), k=1, which="LA", return_eigenvectors=False)[0]
+        assert it.dt_critical[k] == pytest.approx(2 / np.sqrt(lam), rel=1e-4)
+    assert it.dt == pytest.approx(0.9 * min(it.dt_critical.values()))
+
+
+def test_reduced_mass_and_constraints_match_real_reduction(vmodel, omega):
+    """The kernels' local bases reproduce model.real_reduction(h): same reduced mass, same K_r spectrum edge."""
+    it = make_integrator(vmodel, omega, H)
+    for h in range(H + 1):
+        T = vmodel.real_reduction(h)
+        Mb, _, Kb = vmodel.real_blocks(h, omega)
+        Mr = (T.T @ Mb @ T).diagonal() / (2 if h == 0 else 1)
+        _, m = reduced_pair(it._tab, h)
+        assert np.allclose(np.sort(Mr), np.sort(m), rtol=1e-12)
+
+
+def test_user_dt_above_limit_is_refused(vmodel, omega):
+    it = make_integrator(vmodel, omega, H)
+    limit = min(it.dt_critical.values())
+    with pytest.raises(KernelError, match=r"dt: .* above the critical time step"):
+        make_integrator(vmodel, omega, H, dt=1.01 * limit)
+    for bad in (dict(frame="x"), dict(backend="cupy"), dict(device="tpu"), dict(safety=1.5), dict(dt=-1.0),
+                dict(damping=(-1.0, 0.0)), dict(backend="numpy", device="cuda")):
+        with pytest.raises(KernelError):
+            make_integrator(vmodel, omega, H, **bad)
+    with pytest.raises(KernelError, match="forces: expected shape"):
+        it.step(3, np.zeros((2, 2, 2)))
+    with pytest.raises(KernelError, match="state: expected shape"):
+        it.set_state(np.zeros((2, 2, 3)), np.zeros((2, 2, 3)))
+
+
+@pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
+def test_undamped_free_vibration_conserves_the_scheme_invariant(vmodel, omega, frame):
+    """Skew Omega G (and Eulerian 2 h Omega M) by Cayley: the discrete energy stays to roundoff."""
+    it = make_integrator(vmodel, omega, H, frame=frame)
+    it.set_state(*_random_state(vmodel, H))
+    e0 = it.energy()
+    it.step(3000)
+    e1 = it.energy()
+    assert abs(e1["discrete"] - e0["discrete"]) <= 1e-11 * abs(e0["discrete"])
+    assert e1["kinetic"] > 0 and abs(e1["total"] - e0["total"]) > 1e-6 * e0["total"]  # the invariant is not trivial
+
+
+def test_damping_removes_energy(vmodel, omega):
+    it = make_integrator(vmodel, omega, H, damping=(50.0, 1e-8))
+    it.set_state(*_random_state(vmodel, H))
+    e = [it.energy()["discrete"]]
+    for _ in range(3):
+        it.step(1000)
+        e.append(it.energy()["discrete"])
+    assert all(b < a for a, b in zip(e, e[1:]))
+    assert make_integrator(vmodel, omega, H, damping=(0.0, 1e-7)).dt < it.dt  # beta K lowers dt_critical
+
+
+def test_constraints_hold_during_a_loaded_run(vmodel, omega):
+    """Clamps, h = 0 u_r = u_theta = 0 and h = 1 p~_theta = p-_r, p-_theta = -p~_r on the axis, h >= 2 zero."""
+    it = make_integrator(vmodel, omega, H)
+    it.set_state(*_random_state(vmodel, H))
+    it.step(500, np.tile([1e5, 2e4], (500, 2, 1)))
+    U, Vv = it.state()
+    ax = vmodel.axis_nodes
+    for X in (U, Vv):
+        assert np.all(X[:, :, vmodel.fixed] == 0)
+        assert np.all(X[0, 1] == 0)
+        assert np.all(X[0, 0, 3 * ax] == 0) and np.all(X[0, 0, 3 * ax + 1] == 0)
+        assert np.allclose(X[1, 0, 3 * ax + 1], X[1, 1, 3 * ax]) and np.allclose(X[1, 1, 3 * ax + 1], -X[1, 0, 3 * ax])
+        assert np.all(X[1, :, 3 * ax + 2] == 0) and np.all(X[2:, :, 3 * ax[:, None] + np.arange(3)] == 0)
+        assert np.abs(X[1, 0, 3 * ax]).max() > 0  # the tied axis motion is really there
+
+
+def test_nan_is_located_with_step_and_harmonic(vmodel, omega):
+    """An unstable dt (limit overridden) overflows; the error names the first bad step and harmonic."""
+    it0 = make_integrator(vmodel, omega, H)
+    dt = 1.5 * min(it0.dt_critical.values())
+    it = make_integrator(vmodel, omega, H, dt=dt, dt_critical={h: 1.0 for h in range(H + 1)})
+    U0, V0 = _random_state(vmodel, H)
+    it.set_state(U0, V0, t=0.0)
+    with pytest.raises(IntegrationError, match=r"at step (\d+) .* harmonic h = (\d)") as err:
+        it.step(20000)
+    import re
+
+    step, h = map(int, re.search(r"at step (\d+) .* harmonic h = (\d)", str(err.value)).groups())
+    again = make_integrator(vmodel, omega, H, dt=dt, dt_critical={h: 1.0 for h in range(H + 1)})
+    again.set_state(U0, V0, t=0.0)
+    again.step(step - 1)
+    U, Vv = again.state()
+    assert np.abs(U).max() < LIMIT and np.abs(Vv).max() < LIMIT
+    again._b.advance(np.zeros((1, 2, 2)), again.sample_times(1))
+    assert not again._b.ok()
+    uh, v = again._b.get()
+    bad = ~((np.abs(uh) < LIMIT) & (np.abs(v) < LIMIT))
+    assert bad[:, h].any() and not bad[:, :h].any()
+
+
+def test_frame_transforms_roundtrip_and_match_response(vmodel, omega):
+    from flexwheel.model.response import harmonic_response
+
+    resp = harmonic_response(vmodel, omega, H, V._tones(2 * np.pi * 20.0))
+    t = 0.0123
+    U, Ud = resp.displacement(t), resp.velocity(t)
+    W, Wd = rotating_to_fixed(U, Ud, omega, t)
+    np.testing.assert_allclose(W, resp.fixed_frame_displacement(t), atol=1e-12 * abs(W).max())
+    P, Pd = fixed_to_rotating(W, Wd, omega, t)
+    np.testing.assert_allclose(P, U, atol=1e-13 * abs(U).max())
+    np.testing.assert_allclose(Pd, Ud, atol=1e-12 * abs(Ud).max())
+
+
+@pytest.mark.skipif(not (_have("warp") or _have("taichi")), reason="neither warp nor taichi installed")
+def test_backends_agree_on_the_cpu():
+    cfg = V.VerifyConfig()
+    res = V.backend_agreement(cfg, n_steps=300)
+    assert res, "no backend besides numpy ran"
+    for key, err in res.items():
+        assert err <= 1e-9, (key, err)
+
+
+@pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
+def test_follows_frequency_domain_with_dt2_error(frame):
+    """Half a revolution at 300 km/h under 100 kN + 25 kN at 100 Hz: error small and O(dt^2)."""
+    cfg = V.VerifyConfig(backend="numpy")
+    a = V.follow(cfg, 300.0, 100.0, frame, 0.5)
+    assert a["gauge"] < 1e-4 and a["qm"] < 1e-4
+    if frame == "lagrangian":
+        b = V.follow(cfg, 300.0, 100.0, frame, 0.5, dt_factor=0.5)
+        for key in ("gauge", "qm"):
+            assert 1.8 < np.log2(a[key] / b[key]) < 2.2
+
+
+def test_constant_load_settles_on_the_frequency_domain():
+    cfg = V.VerifyConfig(backend="warp" if _have("warp") else "numpy", damping=(600.0, 2e-8), settle_time=0.04)
+    for c in V._settle_checks(cfg):
+        assert c["passed"], c
+
+
+def test_check_records_and_json(tmp_path):
+    c = V.Check("x", 2e-3, 1e-3)
+    assert not c.passed and V.Check("y", 1e-4, 1e-3).passed and not V.Check("z", float("nan"), 1.0).passed
+    V.to_json([vars(c)], tmp_path / "v.json")
+    d = json.loads((tmp_path / "v.json").read_text())
+    assert set(d["checks"][0]) >= {"name", "error", "tolerance", "passed"}
