@@ -154,6 +154,54 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
         Path(out).with_suffix(".json").write_text(json.dumps({"copy_bandwidth": bw, "rows": rows}, indent=1))
 
 
+def axis_cut_cost(size, H: int, out: str | None) -> None:
+    """dt gained and accuracy lost by ``kernels.axis_cut`` (frequency domain, cut vs uncut, same lumped mass)."""
+    from flexwheel.kernels.axis_cut import cut_axis
+    from flexwheel.model import instrumentation as ins
+    from flexwheel.model.geometry import default_geometry
+    from flexwheel.model.response import Tone, harmonic_response
+    from flexwheel.model.system import assemble_model
+
+    geo = default_geometry() if size is None else default_geometry().with_mesh(size=size)
+    model = assemble_model(geo).lumped()
+    t0 = time.perf_counter()
+    cut, radii, dtc_cut = cut_axis(model, OMEGA, H)
+    t_cut = time.perf_counter() - t0
+    from flexwheel.kernels import make_integrator
+
+    dtc = make_integrator(model, OMEGA, H).dt_critical
+    tones = [Tone(1e5, 0.0, contact=c) for c in (0, 1)] + [Tone(2.5e4, 2 * np.pi * 100.0, contact=c) for c in (0, 1)]
+    t = np.linspace(0.0, 2 * np.pi / OMEGA, 400)
+    point = model.geometry.gauges[0]
+    layout = ins.bridge_layout(16)
+    res = {}
+    for name, mdl in (("uncut", model), ("cut", cut)):
+        r = harmonic_response(mdl, OMEGA, H, tones)
+        amps = r.gauge_amplitudes(point, t)
+        gain = ins.static_gain(mdl, point, layout, harmonics=H)
+        qm = ins.measured_force(*ins.bridge_channels(amps, layout, 0.0), gain)
+        res[name] = (amps, qm, r.displacement(t))
+    a0, q0, u0 = res["uncut"]
+    a1, q1, u1 = res["cut"]
+    lines = [f"# Axis cut of high harmonics, default wheelset ({model.n} dofs), H = {H}, 300 km/h", "",
+             f"cut_axis took {t_cut:.1f} s; dt = 0.9 x min dt_critical: uncut {0.9 * min(dtc.values()):.3e} s, "
+             f"cut {0.9 * min(dtc_cut.values()):.3e} s", "",
+             "| h | dt_critical uncut (s) | r_cut (m) | dt_critical cut (s) | max gauge-strain amplitude change / max amplitude |",
+             "|---|---|---|---|---|"]
+    scale = np.abs(a0).max()
+    for h in range(H + 1):
+        lines.append(f"| {h} | {dtc[h]:.3e} | {radii.get(h, 0.0):.4f} | {dtc_cut[h]:.3e} | "
+                     f"{np.abs(a1[:, h] - a0[:, h]).max() / scale:.1e} |")
+    lines += ["", "Frequency-domain response to 100 kN + 25 kN at 100 Hz on both contacts, one revolution:",
+              f"- gauge strain amplitudes (all harmonics): max change {np.abs(a1 - a0).max() / scale:.2e} of the largest",
+              f"- Qm (16-gauge bridge): max change {np.abs(q1 - q0).max() / np.abs(q0).max():.2e} relative",
+              f"- displacement (all dofs, harmonics): max change {np.abs(u1 - u0).max() / np.abs(u0).max():.2e} relative"]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if out:
+        Path(out).write_text(text)
+
+
 def device_name(device: str) -> str:
     if device != "cuda":
         return "cpu"
@@ -175,8 +223,14 @@ def main(argv=None) -> int:
     b.add_argument("--backends", default="numpy,warp")
     b.add_argument("--H", default="8,16,32")
     b.add_argument("--out")
+    c = sub.add_parser("axis-cut")
+    c.add_argument("--size", type=float, default=None)
+    c.add_argument("--H", type=int, default=32)
+    c.add_argument("--out")
     args = p.parse_args(argv)
-    if args.cmd == "prepare":
+    if args.cmd == "axis-cut":
+        axis_cut_cost(args.size, args.H, args.out)
+    elif args.cmd == "prepare":
         prepare(args.out, args.H)
     else:
         run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out)

@@ -64,9 +64,11 @@ def main():
          "|---|---|" + "---|" * len(CHECK_HZ)]
     for c, (e, nm) in errs.items():
         L.append(f"| {c:g}{' (default)' if c == 3.0 else ''} | {nm} | " + " | ".join(f"{x:.1e}" for x in e.max(axis=0)) + " |")
-    L += ["", "The default basis (modes below 3 (fmax + Omega/2pi), plus the static responses to the contact load and to "
-          "the gauge functional) reproduces the full solve to the digits shown; the error grows only next to a "
-          "resonance or anti-resonance of the ratio, where the ratio itself changes fastest.", "",
+    L += ["", "The basis: the h = 1 non-rotating modes below f_cut, plus the static responses to the contact load and "
+          "to the gauge functional and their first Krylov corrections (L0^-1 M s, L0^-1 W s), M-orthonormalised. "
+          "With the default f_cut the ratio matches the full solve to ~1e-8 up to 100 Hz and ~1e-5 up to 1.4 kHz; "
+          "the largest error (1e-3) is at the top of the band next to the ratio's anti-resonance near 1.98 kHz, "
+          "where the ratio is small and changes fastest; it falls as f_cut grows.", "",
           "![sweep](bench_sweep.png)", ""]
     (here / "bench_sweep.md").write_text("\n".join(L) + "\n")
     print("\n".join(L))

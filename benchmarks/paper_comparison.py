@@ -71,7 +71,7 @@ WHY = ["", "## Why ours differ", "",
        "its radial gauges. The table above shows that this choice dominates the result: at the geometry file's gauge "
        "(0.25, 0.70) on the inner web face, web bending under the rim makes the first-harmonic strain a small "
        "difference of large terms (|c_3| ~ 6 |c_1|, |c_11| ~ 0.3 |c_1|), so even the 16-gauge bridge ripples "
-       "(static Qm/Q 0.75-1.25) and inertia spoils Qm/Qa already at 20 Hz at rest. On the outer web face "
+       "(static Qm/Q 0.70-1.29) and inertia spoils Qm/Qa already at 20 Hz at rest. On the outer web face "
        "(0.25, 0.75) the first harmonic dominates, the static ripple is below 0.5 % and the quoted trends are "
        "reproduced: under-estimate growing with speed at 20-30 Hz (-1.1 % peak at 300 km/h vs their -3.2 %; "
        "-2.5 % at 30 Hz vs 3.7 %), -4.8 % at rest and 60 Hz vs 5.53 %, strong under-estimate with phase reversal "

@@ -131,13 +131,15 @@ def _rotating(it, frame, omega):
 
 
 def follow(cfg: VerifyConfig, speed_kmh: float, freq_hz: float, frame: str, revolutions: float,
-           dt_factor: float = 1.0, outputs_per_rev: int = 100):
-    """Run from the frequency-domain state; (gauge error, Qm error, dt, steps) vs the frequency domain."""
+           dt_factor: float = 1.0, outputs_per_rev: int = 100, model=None):
+    """Run from the frequency-domain state; (gauge error, Qm error, dt, steps) vs the frequency domain.
+
+    model: a lumped model to use instead of the configured verification wheelset."""
     from flexwheel.model.response import harmonic_response
 
     from . import make_integrator
 
-    model = verification_model(cfg.size, cfg.order)
+    model = verification_model(cfg.size, cfg.order) if model is None else model
     omega = omega_of(model, speed_kmh)
     nu = TWO_PI * freq_hz
     resp = harmonic_response(model, omega, cfg.harmonics, _tones(nu))

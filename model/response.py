@@ -359,12 +359,26 @@ def non_rotating_modes(model, f_cut_hz: float, h: int = 1):
     return lam[keep], X[:, keep]
 
 
+def m_orthonormal_extend(M, X, vectors, drop: float = 1e-10):
+    """[X, r1, r2, ...]: X (M-orthonormal modes) extended by the vectors, M-orthogonalised twice (Gram-Schmidt)."""
+    V = X
+    for r in vectors:
+        r0 = np.sqrt(r @ (M @ r))
+        for _ in range(2):
+            r = r - V @ (V.T @ (M @ r))
+        n = np.sqrt(r @ (M @ r))
+        if n > drop * r0:
+            V = np.column_stack([V, r / n])
+    return V
+
+
 class ReducedHarmonic:
     """Harmonic h = 1 Galerkin-reduced on non-rotating modes below f_cut plus static corrections.
 
     The basis (M-orthonormal) spans the mass-normalised non-rotating modes of h = 1 (``non_rotating_modes``)
-    and the static responses L(0)^-1 b (the contact load) and L(0)^-1 c' (the gauge functional), so the
-    quasi-static part truncated with the high modes is recovered; the reduced operator
+    and the static responses s = L(0)^-1 b (the contact load) and L(0)^-1 c' (the gauge functional) with
+    their Krylov corrections L(0)^-1 M s, L(0)^-1 W s, so the quasi-static part truncated with the high
+    modes is recovered to second order in w; the reduced operator
     Kr + w Wr - w^2 I (+ i w Cr) is dense and small, and the rotating-frame eigenfrequencies follow from it.
     ``modes`` = (omega_0^2, X) from ``non_rotating_modes`` reuses one modal basis over several speeds
     (it is speed-independent); f_cut_hz is then only the cut-off those modes were computed for.
@@ -380,11 +394,9 @@ class ReducedHarmonic:
         c = T.T @ np.asarray(Ea[[0], :].todense()).ravel()  # e_1 = ea D T x = ea T x (r dofs only)
         lam, X = non_rotating_modes(model, f_cut_hz) if modes is None else modes
         lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A")
-        V = np.column_stack([X, lu.solve(b), lu.solve(c)])
-        # M-orthonormalise (Cholesky of the Gram matrix after a plain QR for conditioning)
-        V, _ = np.linalg.qr(V)
-        Lc = np.linalg.cholesky(V.T @ (M @ V))
-        V = np.linalg.solve(Lc, V.T).T
+        sb, sc = lu.solve(b), lu.solve(c)
+        # static responses and their first Krylov corrections (the quasi-static part of the truncated modes)
+        V = m_orthonormal_extend(M, X, [sb, sc, lu.solve(M @ sb), lu.solve(M @ sc), lu.solve(W @ sb), lu.solve(W @ sc)])
         self.n_modes = X.shape[1]
         self.f0_hz = np.sqrt(lam) / TWO_PI
         self.V = V

@@ -75,15 +75,29 @@ def fixed_from_rotating(P: np.ndarray, Pdot: np.ndarray, t: float, omega: float)
 # Set-up
 
 
-def build_model(scenario: Scenario):
-    """The assembled (consistent-mass) model of the scenario's geometry and mesh size."""
+def scenario_geometry(scenario: Scenario):
+    """The scenario's validated geometry (default or file), with its mesh size override."""
     from flexwheel.model.geometry import default_geometry, load_geometry
-    from flexwheel.model.system import assemble_model
 
     geo = default_geometry() if scenario.geometry == "default" else load_geometry(scenario.geometry)
-    if scenario.mesh_size is not None:
-        geo = geo.with_mesh(size=scenario.mesh_size)
-    return assemble_model(geo)
+    return geo if scenario.mesh_size is None else geo.with_mesh(size=scenario.mesh_size)
+
+
+def check_against_geometry(scenario: Scenario, geo) -> list[int]:
+    """Loads, gauges and speed that the geometry can carry (before meshing); returns the gauge indices."""
+    if scenario.harmonics < 1:
+        raise ScenarioError("model.harmonics: the bridge channels read harmonic 1; give H >= 1")
+    if len(geo.contacts) == 0:
+        raise ScenarioError("model.geometry: the geometry has no contact points to load")
+    check_contacts(scenario.loads, len(geo.contacts))
+    gauges = list(scenario.outputs.gauges) if scenario.outputs.gauges is not None else list(range(len(geo.gauges)))
+    if not gauges:
+        raise ScenarioError("outputs.gauges: the geometry has no gauges; the bridge outputs need one")
+    for g in gauges:
+        if g >= len(geo.gauges):
+            raise ScenarioError(f"outputs.gauges: gauge {g} but the geometry has {len(geo.gauges)} gauge(s)")
+    scenario.omega(geo.rolling_radius)
+    return gauges
 
 
 def _tones_of(history, contact: int, direction: str, with_tones: bool):
@@ -121,8 +135,6 @@ def initial_state(scenario: Scenario, lumped, omega: float, harmonics: int, damp
 
 def gauge_contacts(geo, gauges) -> list[int]:
     """The contact on each gauge's wheel: the contact nearest in z (the axle coordinate)."""
-    if len(geo.contacts) == 0:
-        raise ScenarioError("model.geometry: the geometry has no contact points to load")
     return [int(np.argmin(np.abs(geo.contacts[:, 1] - geo.gauges[g, 1]))) for g in gauges]
 
 
@@ -260,6 +272,36 @@ class RunResult:
         with open(path, "w") as f:
             json.dump(self.to_dict(), f, indent=1)
 
+    def plot(self, path) -> None:
+        """Qa(t) and Qm(t) of every gauge against wheel revolutions (the paper's Fig. 8), and S1, S2."""
+        import h5py
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        with h5py.File(self.results, "r") as f:
+            rev = f["time"][:] * f.attrs["omega_rad_s"] / (2 * np.pi)
+            Qa, Qm, S1, S2 = (f[k][:] for k in ("bridge/Qa", "bridge/Qm", "bridge/S1", "bridge/S2"))
+            gauges, contacts = list(f.attrs["gauges"]), list(f.attrs["gauge_contacts"])
+        fig, axes = plt.subplots(2, len(gauges), figsize=(6 * len(gauges), 6), squeeze=False, constrained_layout=True)
+        for j, g in enumerate(gauges):
+            ax = axes[0, j]
+            ax.plot(rev, Qa[:, j] / 1e3, "k--", lw=1, label=f"Qa (contact {contacts[j]})")
+            ax.plot(rev, Qm[:, j] / 1e3, "C3", lw=1.5, label="Qm (16-gauge bridge, Eq. 45)" if j == 0 else "Qm")
+            ax.set_title(f"gauge {g}")
+            ax.set_ylabel("force (kN)")
+            ax.legend(fontsize=8)
+            ax = axes[1, j]
+            ax.plot(rev, S1[:, j] * 1e6, lw=1, label="S1")
+            ax.plot(rev, S2[:, j] * 1e6, lw=1, label="S2")
+            ax.set_xlabel("wheel revolutions")
+            ax.set_ylabel("bridge signal (microstrain)")
+            ax.legend(fontsize=8)
+        fig.suptitle(f"{self.scenario}" + ("" if self.complete else " (incomplete)"))
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+
     def table(self) -> str:
         s = self.summary
         lines = [f"scenario {self.scenario}: {s['n_dofs']} dofs, H = {s['harmonics']}, {s['frame']} frame, "
@@ -293,7 +335,7 @@ def _mesh_interval(scenario: Scenario, dt: float, every: int, omega: float) -> i
         return 0 if o.mesh_every == 0 else max(1, int(round(o.mesh_every / every)))
     if not o.mesh_per_revolution:
         return 0
-    period = 2 * math.pi / omega if omega > 0 else scenario.duration(omega) / 24
+    period = 2 * math.pi / omega if omega > 0 else scenario.duration(omega)  # at rest: frames per run
     return max(1, int(round(period / o.mesh_per_revolution / (every * dt))))
 
 
@@ -319,27 +361,18 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     files with ``complete = False``).
     """
     from flexwheel.kernels import make_integrator
+    from flexwheel.model.system import assemble_model
 
     t0 = wallclock.perf_counter()
     backend = backend or scenario.backend
     device = device or scenario.device
     out = Path(out_dir or Path("runs") / scenario.name)
-    out.mkdir(parents=True, exist_ok=True)
     damping_td, damping_fd = _damping_args(scenario)
     H = scenario.harmonics
-    if H < 1:
-        raise ScenarioError("model.harmonics: the bridge channels read harmonic 1; give H >= 1")
-
-    model = build_model(scenario)
-    geo = model.geometry
+    geo = scenario_geometry(scenario)
+    gauges = check_against_geometry(scenario, geo)
+    model = assemble_model(geo)
     nc = len(geo.contacts)
-    check_contacts(scenario.loads, nc)
-    gauges = list(scenario.outputs.gauges) if scenario.outputs.gauges is not None else list(range(len(geo.gauges)))
-    for g in gauges:
-        if g >= len(geo.gauges):
-            raise ScenarioError(f"outputs.gauges: gauge {g} but the geometry has {len(geo.gauges)} gauge(s)")
-    if not gauges:
-        raise ScenarioError("outputs.gauges: the geometry has no gauges; the bridge outputs need one")
     omega = scenario.omega(geo.rolling_radius)
     t_end = scenario.duration(omega)
     lumped = model.lumped()
@@ -379,6 +412,7 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
              "gains": gains, "layout": layout.n, "layout_angles_rad": layout.angles, "layout_signs": layout.signs,
              "initial": scenario.initial}
     save_k = scenario.outputs.save_states_every
+    out.mkdir(parents=True, exist_ok=True)
     h5 = ResultsFile(out / "results.h5", shapes, attrs, block, (H + 1, 2, model.n) if save_k else None)
     rlog = None
     if scenario.outputs.rerun:

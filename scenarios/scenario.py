@@ -17,10 +17,16 @@ File layout (every table but [[load]] optional; see scenarios/*.toml)::
                   {type = "tones", mean, amplitudes, freqs_hz, phases_deg} |
                   {type = "stochastic", mean, band_hz, seed, n_lines, psd = {kind = "flat" | "power_law",
                    level (N^2/Hz) | rms (N), f_ref_hz, exponent}}
-    [outputs]     every (steps) | sample_rate_hz; mesh_every (steps) | mesh_per_revolution (0: no mesh);
-                  scale; layout (gauges per bridge: 1, 2, 4, 8, 16); gauges (indices); stations;
-                  show_rotation; save_states_every (output samples, 0: none); rerun (true/false)
+    [outputs]     every (steps) | sample_rate_hz (default 20 kHz); mesh_every (steps) | mesh_per_revolution
+                  (default 24; at speed 0: frames over the whole run; 0: no mesh); scale (default 300);
+                  layout (gauges per bridge: 1, 2, 4, 8, 16; default 16); gauges (indices; default all);
+                  stations (angles of the revolved surface, default 72); show_rotation (default false);
+                  save_states_every (output samples between full states in the HDF5; default 0: none);
+                  rerun (default true)
     [run]         backend = "numpy" | "warp" | "taichi"; device = "cpu" | "cuda"
+
+Defaults: harmonics 4, frame lagrangian, dt = safety (0.9) x the critical step, initial "static", no
+damping, backend numpy on the cpu.
 """
 from __future__ import annotations
 

@@ -7,4 +7,4 @@ command -v "$PY" >/dev/null || PY=python3
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e .
-exec .venv/bin/flexwheel "${@:-modes}"
+exec .venv/bin/flexwheel "${@:-simulate}"

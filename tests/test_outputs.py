@@ -200,6 +200,22 @@ def test_eulerian_run_outputs(toy_path, tmp_path):
         assert inst.measured_force(S1, S2, f.attrs["gains"][0]) == pytest.approx(f["bridge/Qm"][-1, 0], rel=1e-11)
 
 
+def test_static_start_is_at_rest_in_the_fixed_frame(toy_path, tmp_path):
+    """Eulerian frame, constant load and centrifugal force, started on the static state (Eqs. 46-47 seen
+    from fixed axes, Eq. 34-35): the explicit scheme stays on it; Qm is then constant as well."""
+    res = run_scenario(scenario(toy_path, integration__frame="eulerian", integration__initial="static",
+                                load=[{"contact": 0, "vertical": 1e5, "lateral": 2e4}], outputs__mesh_every=0),
+                       out_dir=tmp_path, progress=False)
+    with h5py.File(res.results) as f:
+        u = f["contact/displacement"][:, 0]
+        assert np.abs(u[:, 0]).max() > 1e-6  # a real deflection, towards the axis
+        assert u[0, 0] < 0
+        assert np.abs(u - u[0]).max() < 1e-9 * np.abs(u[0]).max()
+        qm = f["bridge/Qm"][:, 0]
+        assert np.abs(qm - qm[0]).max() < 1e-9 * qm[0]
+        assert np.allclose(f["loads/Y"][:, 0], 2e4)
+
+
 class Boom(RuntimeError):
     pass
 
@@ -371,17 +387,24 @@ vertical = 1e5
 every = 10
 mesh_every = 50
 stations = 12
+show_rotation = true
 """
     sc = tmp_path / "s.toml"
     sc.write_text(text)
-    assert main(["simulate", str(sc), "--out", str(tmp_path / "out"), "--quiet"]) == 0
-    for name in ("results.h5", "recording.rrd", "summary.json"):
+    assert main(["simulate", str(sc), "--out", str(tmp_path / "out"), "--quiet", "--plot", str(tmp_path / "q.png")]) == 0
+    for name in ("results.h5", "recording.rrd", "summary.json", "../q.png"):
         assert (tmp_path / "out" / name).is_file()
     assert "scenario toy_cli" in capsys.readouterr().out
+    from rerun.chunk import RrdReader
+
+    surface = [c.to_record_batch().schema.names for c in RrdReader(tmp_path / "out" / "recording.rrd").stream().to_chunks()
+               if c.entity_path == "/wheelset/surface" and not c.is_static]
+    assert any(any(n.startswith("Transform3D:") for n in names) for names in surface)  # the rigid spin
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("harmonics = 2", "harmonics = 2\ncolour = 1"))
-    assert main(["simulate", str(bad), "--quiet"]) == 2
+    assert main(["simulate", str(bad), "--quiet", "--out", str(tmp_path / "never")]) == 2
     assert "model: unknown key(s) colour" in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
     big = tmp_path / "big.toml"
     big.write_text(text.replace('initial = "static"', 'initial = "static"\ndt = 1.0e-3'))
     assert main(["simulate", str(big), "--out", str(tmp_path / "big"), "--quiet"]) == 2
@@ -392,3 +415,8 @@ stations = 12
     assert "recording.rrd" in capsys.readouterr().out
     assert main(["view", str(tmp_path / "nothing")]) == 2
     assert "RUN: no recording" in capsys.readouterr().err
+    from flexwheel.cli.view import viewer_command
+
+    monkeypatch.setenv("DISPLAY", ":0")
+    cmd = viewer_command(tmp_path / "out" / "recording.rrd")
+    assert cmd[0].endswith("rerun") and cmd[1].endswith("recording.rrd")

@@ -28,7 +28,7 @@ def paper_block_response(model, h, omega, tones, t, damping=None, centrifugal=Tr
 
     def solve(w, rhs):
         D = Kb - w * w * Mb + 1j * w * Cb + (1j * w * Cd if damping is not None else 0.0)
-        return T @ spla.spsolve((T.T @ D @ T).tocsc(), T.T @ rhs)
+        return T @ spla.splu((T.T @ D @ T).tocsc()).solve(T.T @ rhs)
 
     for tone in tones:
         F = tone.amplitude_n * contact_force(model, tone.contact, tone.direction)
@@ -140,7 +140,10 @@ def test_reduced_sweep_matches_the_full_solve(coarse_wheelset):
     red = ReducedHarmonic(m, g, W300, f_cut_hz=6000.0)
     w = W300 + 2 * np.pi * np.array([-900.0, -35.0, 0.0, 20.0, 400.0, 1500.0])
     full = first_harmonic_strain(m, g, W300, w)
-    assert np.abs(red.strain(w) - full).max() <= 1e-3 * np.abs(full).max()
+    err = np.abs(red.strain(w) - full) / np.abs(full)
+    low = np.abs(w) < 2 * np.pi * 100  # quasi-static band: the static + Krylov vectors make it exact to O(w^4)
+    assert err[low].max() < 1e-8
+    assert err.max() < 1e-3  # near a mode the truncation of the modes above f_cut shows
     # the reduced eigenfrequencies reproduce the full rotating-frame spectrum of h = 1
     wL = harmonic_spectrum(m, 1, W300, 1000.0, eulerian=False).omegaL
     wr = red.eigenfrequencies()

@@ -114,7 +114,7 @@ def compute(model, speed_kmh, q0, q1, freq_hz, layout_n, point, contact, H, revo
     # a whole number of excitation periods (about `revolutions` turns), so that the mean of Qa is Q0
     periods = max(1, round(revolutions * freq_hz * 2 * np.pi / omega)) if omega > 0 else max(1, round(revolutions))
     duration = periods / freq_hz
-    t = np.linspace(0.0, duration, samples)
+    t = np.linspace(0.0, duration, samples, endpoint=False)
     S1, S2 = bridge_channels(resp.gauge_amplitudes(point, t), layout)
     qm = measured_force(S1, S2, gain)
     qa = q0 + q1 * np.cos(nu * t)

@@ -12,6 +12,7 @@ def add_arguments(p) -> None:
     p.add_argument("--backend", choices=("numpy", "warp", "taichi"), help="time-integration backend (default: the scenario's)")
     p.add_argument("--device", choices=("cpu", "cuda"), help="device (default: the scenario's)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scenario name>)")
+    p.add_argument("--plot", metavar="PNG", help="also draw Qa(t), Qm(t) and the bridge signals to this file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -33,4 +34,7 @@ def run(args) -> int:
               file=sys.stderr)
         return 130
     print(result.table())
+    if args.plot:
+        result.plot(args.plot)
+        print(f"wrote {args.plot}")
     return 0
