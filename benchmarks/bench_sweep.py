@@ -53,7 +53,7 @@ def main():
         errs[c] = (np.array(errs[c]), modes[1].shape[1])
     n_full = len(oms) * (2 * len(nu) + 1)
     L = ["# Fig. 10 sweep: speed and reduction error", "",
-         f"Default wheelset, default mesh ({model.n} dofs), geometry gauge, 2-core box (shared with other jobs).", "",
+         f"Default wheelset, default mesh ({model.n} dofs), geometry gauge {tuple(map(float, point))}, 2-core box (shared with other jobs).", "",
          f"- `frequency_sweep`, 3 speeds x 1000 frequencies (h = 1 modal basis + static corrections, labels included): "
          f"**{t_sweep:.1f} s** (`flexwheel sweep` adds meshing/assembly, ~2 s).",
          f"- the full sparse solve of h = 1 costs {t_full / n_full:.2f} s per frequency point and excitation ({n_full} "
@@ -64,11 +64,13 @@ def main():
          "|---|---|" + "---|" * len(CHECK_HZ)]
     for c, (e, nm) in errs.items():
         L.append(f"| {c:g}{' (default)' if c == 3.0 else ''} | {nm} | " + " | ".join(f"{x:.1e}" for x in e.max(axis=0)) + " |")
+    e3 = errs[3.0][0].max(axis=0)
+    worst = int(np.argmax(e3))
     L += ["", "The basis: the h = 1 non-rotating modes below f_cut, plus the static responses to the contact load and "
           "to the gauge functional and their first Krylov corrections (L0^-1 M s, L0^-1 W s), M-orthonormalised. "
-          "With the default f_cut the ratio matches the full solve to ~1e-8 up to 100 Hz and ~1e-5 up to 1.4 kHz; "
-          "the largest error (1e-3) is at the top of the band next to the ratio's anti-resonance near 1.98 kHz, "
-          "where the ratio is small and changes fastest; it falls as f_cut grows.", "",
+          f"With the default f_cut the ratio matches the full solve to {e3[CHECK_HZ <= 100].max():.0e} up to 100 Hz and "
+          f"{e3[CHECK_HZ <= 1400].max():.0e} up to 1.4 kHz; the largest error ({e3[worst]:.0e}) is at {CHECK_HZ[worst]:g} Hz "
+          f"(ratio there {np.abs(full[-1][worst]):.3g} at 300 km/h); it falls as f_cut grows.", "",
           "![sweep](bench_sweep.png)", ""]
     (here / "bench_sweep.md").write_text("\n".join(L) + "\n")
     print("\n".join(L))

@@ -35,7 +35,7 @@ def main():
     a = p.parse_args()
     geo = default_geometry() if a.size is None else default_geometry().with_mesh(size=a.size)
     model = assemble_model(geo)
-    points = {"geometry gauge (0.25, 0.70), inner web face": tuple(geo.gauges[0]), "outer web face (0.25, 0.75)": (0.25, 0.75)}
+    points = {"inner web face (0.25, 0.70)": (0.25, 0.70), "outer web face (0.25, 0.75), the default gauge": (0.25, 0.75)}
     alpha = np.linspace(0, 2 * np.pi, 1440, endpoint=False)
     lines = ["# Harmonic truncation H: convergence of the gauge signal", "",
              f"Default wheelset, {model.n} dofs, vertical 100 kN at contact 0, gauge on the same wheel; signal = channel 1 "
@@ -59,9 +59,9 @@ def main():
                 lines.append(f"| {name} | {n} | " + " | ".join(f"{e:.1e}" for e in errs) + " |")
         amps = resp.gauge_amplitudes(points[next(iter(points))], 0.0)
         c = np.abs(amps[:, 0] - 1j * amps[:, 1])
-        lines += ["", "|c_h| / |c_1| at the geometry gauge: " + ", ".join(f"h={h}: {c[h] / c[1]:.2g}" for h in (3, 11, 21, 31, 41, 61)), ""]
+        lines += ["", "|c_h| / |c_1| at the inner-face gauge: " + ", ".join(f"h={h}: {c[h] / c[1]:.2g}" for h in (3, 11, 21, 31, 41, 61)), ""]
     lines += ["## Conclusion", "",
-              "The harmonic amplitudes of the gauge strain decay exponentially with h (the gauge is 18 cm from the "
+              "The harmonic amplitudes of the gauge strain decay exponentially with h (the gauges are 18 cm from the "
               "contact), so the signal converges exponentially: H = 30 is within about 1e-5 of the peak, H = 40 within "
               "1e-7, H = 60 at round-off, at rest and at 300 km/h alike. Default H = 40 (`flexwheel gauges/response "
               "--harmonics`). Commands that only need a bridge's output solve just the harmonics it passes "

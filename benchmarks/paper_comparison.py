@@ -13,7 +13,7 @@ from flexwheel.model.geometry import default_geometry
 from flexwheel.model.response import frequency_sweep
 from flexwheel.model.system import assemble_model, omega_from_speed
 
-GAUGES = {"geometry gauge (0.25, 0.70), inner web face": None, "outer web face (0.25, 0.75)": (0.25, 0.75)}
+GAUGES = {"inner web face (0.25, 0.70)": (0.25, 0.70), "outer web face (0.25, 0.75), the default gauge": (0.25, 0.75)}
 
 
 def pct(a, b):
@@ -68,12 +68,12 @@ WHY = ["", "## Why ours differ", "",
        "comparison (100 Hz) can land on the other side of one: at 150 km/h and 100 Hz they see amplification, we see "
        "filtering because our ratio has its first anti-resonance just below the 130 Hz mode.",
        "- **Gauge radius and face unknown.** The paper (after its Ref. [26]) does not give the radius or the face of "
-       "its radial gauges. The table above shows that this choice dominates the result: at the geometry file's gauge "
-       "(0.25, 0.70) on the inner web face, web bending under the rim makes the first-harmonic strain a small "
+       "its radial gauges. The table above shows that this choice dominates the result: at (0.25, 0.70) on the "
+       "inner web face (the geometry file's first choice), web bending under the rim makes the first-harmonic strain a small "
        "difference of large terms (|c_3| ~ 6 |c_1|, |c_11| ~ 0.3 |c_1|), so even the 16-gauge bridge ripples "
        "(static Qm/Q 0.70-1.29) and inertia spoils Qm/Qa already at 20 Hz at rest. On the outer web face "
        "(0.25, 0.75) the first harmonic dominates, the static ripple is below 0.5 % and the quoted trends are "
-       "reproduced: under-estimate growing with speed at 20-30 Hz (-1.1 % peak at 300 km/h vs their -3.2 %; "
+       "reproduced (the geometry file now places its gauges there): under-estimate growing with speed at 20-30 Hz (-1.1 % peak at 300 km/h vs their -3.2 %; "
        "-2.5 % at 30 Hz vs 3.7 %), -4.8 % at rest and 60 Hz vs 5.53 %, strong under-estimate with phase reversal "
        "at 1000 Hz.",
        "- **Definitions.** Our Qm/Qa is the small-signal amplitude of the Qm component at the excitation frequency "
@@ -90,7 +90,7 @@ def main():
     contact = 0
     rows = []
     for name, pt in GAUGES.items():
-        point = geo.gauges[0] if pt is None else np.asarray(pt)
+        point = np.asarray(pt, float)
         r = {}
         for v, f in ((150, 20.0), (300, 20.0), (150, 100.0), (150, 1000.0)):
             r[(v, f)] = compute(model, v, 1e5, 2.5e4, f, 16, point, contact, DEFAULT_H, 3.0, 3000)

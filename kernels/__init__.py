@@ -3,12 +3,19 @@
 ``make_integrator`` builds one ``Integrator`` over a backend: 'numpy' (SciPy reference), 'warp' (cpu, cuda)
 or 'taichi' (cpu, cuda). Warp and Taichi are imported only when asked for. The model must carry the lumped
 mass (``model.lumped()``); a ``KernelInputs`` (saved without gmsh, ``KernelInputs.load``) is accepted too.
+
+The run uses dt = safety x min over the harmonics of dt_critical. High harmonics near the axis make that small
+(default wheelset: 2.90e-7 s for h <= 5, 5.54e-8 s at h = 32); ``axis_cut.cut_axis(model, omega, H)`` returns
+the model with, per high harmonic, the axle-core nodes (r < r_cut(h), 6-21 mm) clamped, which restores
+dt ~ 2.1e-7 s at H = 32 with a frequency-domain change of 1e-13 (benchmarks/results/kernels_axis_cut.md); pass
+that model to both ``make_integrator`` and ``harmonic_response``. The cut is opt-in: nothing is left out silently.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import scipy.sparse as sp
 
 from .integrator import IntegrationError, Integrator
 from .operators import FRAMES, KernelError, KernelInputs, kernel_inputs, step_tables, with_dt
@@ -63,10 +70,20 @@ def _cached_dt_critical(model, hs, omega, frame, beta, tab):
     return hit[1]
 
 
+def _lumped(model):
+    """The model itself if its mass is already diagonal (or KernelInputs), else ``model.lumped()`` (HRZ)."""
+    if isinstance(model, KernelInputs):
+        return model
+    M = model.M
+    return model if M.nnz == M.shape[0] and (M - sp.diags_array(M.diagonal())).count_nonzero() == 0 else model.lumped()
+
+
 def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy", device="cpu", dt=None,
                     safety=0.9, damping=None, dt_critical=None) -> Integrator:
     """Explicit integrator of harmonics (H -> 0..H, or a list) at spin omega (rad/s).
 
+    The integrated system has the HRZ-lumped mass: a model with a consistent mass is lumped here
+    (``model.lumped()``); compare with frequency-domain results of ``model.lumped()``.
     dt None: safety * min over the harmonics of dt_critical (power iteration per harmonic); a dt above that
     minimum is refused. damping: Rayleigh alpha M + beta K_h(Omega = 0) (beta lowers dt_critical).
     Forces of ``step`` are sampled at the step midpoints (``Integrator.sample_times``).
@@ -92,7 +109,7 @@ def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy"
         raise KernelError(f"dt: expected a finite time step > 0 (s), got {dt!r}")
     hs = _harmonics(harmonics)
     alpha, beta = _damping(damping)
-    inp = kernel_inputs(model, hs)
+    inp = kernel_inputs(_lumped(model), hs)
     tab = step_tables(inp, hs, omega, frame, 1.0, alpha, beta)
     if dt_critical is not None:
         missing = [h for h in hs if h not in dt_critical]

@@ -5,6 +5,12 @@ One kernel launch runs UNROLL steps: its body is UNROLL top-level parallel loops
 so the parallel loop is never serialised and no Python runs between those steps. The state ping-pongs
 between two buffer pairs (even steps a -> b, odd b -> a). Taichi is initialised once per process; asking
 for another arch re-initialises it, which invalidates Taichi integrators made before.
+
+Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
+inner loops serially too) and offers no user CUDA-graph capture, so unrolled top-level loops are the way to put
+several steps in one launch. Measured here (2-core CPU, 387-dof model, H = 3): UNROLL = 16 took 115 s to
+compile, UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s); on the H100 UNROLL = 4 gives
+6 200-14 000 steps/s on the default wheelset (benchmarks/results/kernels_h100.md).
 """
 
 import numpy as np

@@ -17,7 +17,6 @@ from .integrator import BLOCK, LIMIT
 from .operators import StepTables
 
 wp.config.quiet = True
-mat66d = wp.types.matrix(shape=(6, 6), dtype=wp.float64)
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
 WLIMIT = wp.constant(wp.float64(LIMIT))
 
@@ -56,6 +55,19 @@ def store6(x: wp.array3d(dtype=wp.float64), i: int, k: int, y: vec6d):
 
 
 @wp.func
+def row6(M: wp.array(dtype=wp.float64), base: int, y: vec6d):
+    return (M[base] * y[0] + M[base + 1] * y[1] + M[base + 2] * y[2] + M[base + 3] * y[3] + M[base + 4] * y[4]
+            + M[base + 5] * y[5])
+
+
+@wp.func
+def matvec6(M: wp.array(dtype=wp.float64), base: int, y: vec6d):
+    """(6x6 row-major block of M at base) @ y, element by element (no 6x6 matrix copied into registers)."""
+    return vec6d(row6(M, base, y), row6(M, base + 6, y), row6(M, base + 12, y), row6(M, base + 18, y),
+                 row6(M, base + 24, y), row6(M, base + 30, y))
+
+
+@wp.func
 def bad6(y: vec6d):
     b = int(0)
     for q in range(6):
@@ -71,7 +83,7 @@ def node_step(i: int, k: int, j: int,
               uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
               uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
               mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-              Av: wp.array2d(dtype=mat66d), Af: wp.array2d(dtype=mat66d), D6: wp.array(dtype=mat66d),
+              Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
               hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
               load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
               taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
@@ -84,7 +96,7 @@ def node_step(i: int, k: int, j: int,
     u6 = node6(uh_in, i, k)
     v6 = node6(v_in, i, k)
     m = mass[i]
-    r6 = -vec6d(e0[0], e1[0], e2[0], e0[1], e1[1], e2[1]) - m * (D6[k] @ u6)
+    r6 = -vec6d(e0[0], e1[0], e2[0], e0[1], e1[1], e2[1]) - m * matvec6(D6, 36 * k, u6)
     if beta > wp.float64(0.0):
         g0 = row_force(3 * i, k, h, indptr, indices, va, vc, vs, v_in)
         g1 = row_force(3 * i + 1, k, h, indptr, indices, va, vc, vs, v_in)
@@ -111,8 +123,8 @@ def node_step(i: int, k: int, j: int,
         r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
     if h == wp.float64(0.0):
         r6 = r6 + vec6d(fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    c = cls[i, k]
-    vn = Av[c, k] @ v6 + (dt / m) * (Af[c, k] @ r6)
+    base = 36 * (cls[i, k] * hval.shape[0] + k)
+    vn = matvec6(Av, base, v6) + (dt / m) * matvec6(Af, base, r6)
     un = u6 + dt * vn
     store6(v_out, i, k, vn)
     store6(uh_out, i, k, un)
@@ -126,7 +138,7 @@ def step_kernel(j: int, indptr: wp.array(dtype=wp.int32), indices: wp.array(dtyp
                 uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
                 uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
                 mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-                Av: wp.array2d(dtype=mat66d), Af: wp.array2d(dtype=mat66d), D6: wp.array(dtype=mat66d),
+                Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
                 hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
                 load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
                 taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
@@ -144,7 +156,7 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, indptr: wp.array(dtype=wp.i
                  uh_a: wp.array3d(dtype=wp.float64), v_a: wp.array3d(dtype=wp.float64),
                  uh_b: wp.array3d(dtype=wp.float64), v_b: wp.array3d(dtype=wp.float64),
                  mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-                 Av: wp.array2d(dtype=mat66d), Af: wp.array2d(dtype=mat66d), D6: wp.array(dtype=mat66d),
+                 Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
                  hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
                  load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
                  taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
@@ -180,8 +192,8 @@ class WarpBackend:
 
         self.const = dict(
             indptr=arr(tab.indptr, wp.int32), indices=arr(tab.indices, wp.int32), va=arr(tab.a), vc=arr(tab.c),
-            vs=arr(tab.s), mass=arr(tab.mass), cls=arr(tab.cls, wp.int32), Av=arr(tab.Av, mat66d),
-            Af=arr(tab.Af, mat66d), D6=arr(tab.D6, mat66d), hval=arr(tab.harmonics),
+            vs=arr(tab.s), mass=arr(tab.mass), cls=arr(tab.cls, wp.int32), Av=arr(tab.Av.ravel()),
+            Af=arr(tab.Af.ravel()), D6=arr(tab.D6.ravel()), hval=arr(tab.harmonics),
             load_index=arr(tab.load_index, wp.int32),
             load_table=arr(tab.load_table.reshape(len(tab.load_table), 3, self.nq)
                            if len(tab.load_table) else np.zeros((1, 3, self.nq))),

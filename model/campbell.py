@@ -6,11 +6,14 @@ For each harmonic the rotating-frame (Lagrangian, Eq. 26) eigenpairs are compute
 and backward (omega > 0) waves, starting from the non-rotating modes. A curve therefore follows one
 mode shape, not the n-th frequency, and keeps its label (h, fw/bw, f0) through veerings and crossings.
 
-The fixed-frame (Eulerian, Eq. 34) partner of each tracked mode at the same speed is the Eq. (34)
-eigenvector with the best MAC (in the complex form the two eigenvectors coincide, Eq. 39); a forward
-wave stays forward in the fixed frame (omega_E < 0), which separates the forward and backward partners
-of a mode at rest, where their shapes are equal. The Eulerian frequencies are solved for, not derived
-from Eq. (39), so |f_L -+ h Omega / 2 pi| = f_E along a curve is a check, not an identity.
+Fixed frame (Eulerian, Eq. 34), two ways. "solve": the Eq. (34) eigenproblem is solved at every speed and
+each tracked mode takes the eigenvector with the best MAC (in the complex form the two eigenvectors
+coincide, Eq. 39); a forward wave stays forward in the fixed frame (omega_E < 0), which separates the
+forward and backward partners of a mode at rest, where their shapes are equal. Then
+|f_L -+ h Omega / 2 pi| = f_E along a curve is a check of two independent solutions. "rayleigh" (the
+default, half the work): omega_E is the root near omega_L - h Omega of the Eq. (34) operator's quadratic
+form at the tracked shape, and the Eq. (34) residual there (``resid_E``) shows that the shape is an
+Eulerian eigenvector.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .modal import (TWO_PI, AnalysisError, _check_request, harmonic_spectrum, map_harmonics, mass_mac,
-                    nonrotating_modes)
+                    nonrotating_modes, rayleigh_omega)
 from .system import AxisymmetricModel
 
 
@@ -61,17 +64,37 @@ def _eulerian_partners(M, X, fw, wE, XE) -> tuple[np.ndarray, np.ndarray]:
     return j, macE
 
 
+def _residual(Mx, Wx, Kx, X, w) -> np.ndarray:
+    """Relative residual |(K + w W - w^2 M) x| / (|K x| + |w| |W x| + w^2 |M x|) per column."""
+    KX, WX, MX = Kx @ X, Wx @ X, Mx @ X
+    num = np.linalg.norm(KX + w * WX - w * w * MX, axis=0)
+    den = np.linalg.norm(KX, axis=0) + np.abs(w) * np.linalg.norm(WX, axis=0) + w * w * np.linalg.norm(MX, axis=0)
+    return num / np.maximum(den, 1e-300)
+
+
+def _eulerian_rayleigh(model, h, omega, prestress, X, wL) -> tuple[np.ndarray, np.ndarray]:
+    """omega_E of each tracked shape from the Eq. (34) operator's quadratic form, started at omega_L - h Omega,
+    and the relative residual of Eq. (34) at (omega_E, x), which shows the shape is an Eulerian eigenvector."""
+    ME, WE, KE = model.eulerian(h, omega, prestress)
+    wE = np.array([rayleigh_omega(ME, WE, KE, X[:, j], wL[j] - h * omega) for j in range(X.shape[1])])
+    return wE, _residual(ME, WE, KE, X, wE)
+
+
 def _new_curve(h, whirl, w0, nk) -> dict:
     return dict(h=h, whirl=whirl, f0_hz=float(w0 / TWO_PI), wL=np.full(nk, np.nan), wE=np.full(nk, np.nan),
-                mac_L=np.full(nk, np.nan), mac_E=np.full(nk, np.nan), growth=np.zeros(nk), rigid=False)
+                mac_L=np.full(nk, np.nan), mac_E=np.full(nk, np.nan), resid_E=np.full(nk, np.nan), growth=np.zeros(nk),
+                rigid=False)
 
 
 def track_harmonic(model: AxisymmetricModel, h: int, omegas: np.ndarray, fmax_hz: float,
-                   prestress: bool = False) -> list[dict]:
+                   prestress: bool = False, eulerian: str = "rayleigh") -> list[dict]:
     """Curves of harmonic h: each non-rotating mode below fmax followed by shape over the speeds.
 
     Rigid modes of a free body (zero at rest) are followed over all rotating modes, since at speed both
     partners of a rigid h >= 1 mode may travel the same way; their whirl is read at the highest speed.
+    eulerian: "solve" solves the Eq. (34) eigenproblem at every speed and takes each tracked shape's
+    partner by MAC; "rayleigh" (half the work) takes omega_E from the Eq. (34) operator at the tracked
+    shape, which is the Eulerian eigenvector as well (Eq. 39), and records the Eq. (34) residual there.
     Runs inside a worker: the eigenvectors stay here, only the frequency arrays are returned.
     """
     nk = len(omegas)
@@ -81,7 +104,8 @@ def track_harmonic(model: AxisymmetricModel, h: int, omegas: np.ndarray, fmax_hz
     refs: dict[str, np.ndarray] = {}
     members: dict[str, list[int]] = {}
     for k, om in enumerate(omegas):
-        spec = harmonic_spectrum(model, h, float(om), fmax_hz, prestress, eulerian=True, at_rest=at_rest)
+        spec = harmonic_spectrum(model, h, float(om), fmax_hz, prestress, eulerian=eulerian == "solve",
+                                 at_rest=at_rest)
         M = spec.M
         if k == 0:
             rigid = spec.omega0 <= 1e-4 * wmax
@@ -108,12 +132,21 @@ def track_harmonic(model: AxisymmetricModel, h: int, omegas: np.ndarray, fmax_hz
                 X_now.append(spec.XL[:, jl])
                 owners.append(ids[i])
                 fw_wave.append(name == "fw")
-        if owners:
-            jE, macE = _eulerian_partners(M, np.column_stack(X_now), np.array(fw_wave), spec.omegaE, spec.XE)
-            for o, j, m in zip(owners, jE, macE):
-                if j >= 0:
-                    curves[o]["wE"][k] = spec.omegaE[j]
-                    curves[o]["mac_E"][k] = m
+        if not owners:
+            continue
+        X = np.column_stack(X_now)
+        wL = np.array([curves[o]["wL"][k] for o in owners])
+        if eulerian == "solve":
+            jE, macE = _eulerian_partners(M, X, np.array(fw_wave), spec.omegaE, spec.XE)
+            got = jE >= 0
+            wE = np.where(got, spec.omegaE[np.maximum(jE, 0)], np.nan)
+            ME, WE, KE = model.eulerian(h, float(om), prestress)
+            resid = np.where(got, _residual(ME, WE, KE, spec.XE[:, np.maximum(jE, 0)], wE), np.nan)
+        else:
+            wE, resid = _eulerian_rayleigh(model, h, float(om), prestress, X, wL)
+            macE = np.full(len(owners), np.nan)
+        for i, o in enumerate(owners):
+            curves[o]["wE"][k], curves[o]["mac_E"][k], curves[o]["resid_E"][k] = wE[i], macE[i], resid[i]
     for i in members["rigid"]:
         if h > 0 and np.isfinite(curves[i]["wL"][-1]):
             curves[i]["whirl"] = "fw" if curves[i]["wL"][-1] < 0 else "bw"
@@ -142,7 +175,7 @@ class CampbellResult:
         curves = []
         for c in self.curves:
             d = dict(h=c["h"], whirl=c["whirl"], f0_hz=c["f0_hz"], rigid=c["rigid"])
-            for key in ("fL_hz", "fE_hz", "mac_L", "mac_E", "growth_rate"):
+            for key in ("fL_hz", "fE_hz", "mac_L", "mac_E", "resid_E", "growth_rate"):
                 d[key] = _nan_to_none(c[key])
             d["fE_whirl"] = list(c["fE_whirl"])
             curves.append(d)
@@ -172,14 +205,19 @@ def _finish_curve(c: dict) -> dict:
 
 
 def run_campbell(model: AxisymmetricModel, omegas, harmonics=range(9), fmax_hz: float = 3000.0,
-                 prestress: bool = False, jobs: int | None = None) -> CampbellResult:
-    """Campbell diagram: f_L (Eq. 26) and f_E (Eq. 34) of every mode with f0 <= fmax, tracked by shape."""
+                 prestress: bool = False, jobs: int | None = None, eulerian: str = "rayleigh") -> CampbellResult:
+    """Campbell diagram: f_L (Eq. 26) and f_E (Eq. 34) of every mode with f0 <= fmax, tracked by shape.
+
+    eulerian: "rayleigh" (default) or "solve", see ``track_harmonic``.
+    """
     harmonics = [int(h) for h in harmonics]
     w = _check_speeds(omegas)
     _check_request(float(w[-1]), harmonics, fmax_hz)
-    parts = map_harmonics(track_harmonic, model, harmonics, w, fmax_hz, prestress, jobs=jobs)
+    if eulerian not in ("rayleigh", "solve"):
+        raise AnalysisError(f"eulerian: expected 'rayleigh' or 'solve', got {eulerian!r}")
+    parts = map_harmonics(track_harmonic, model, harmonics, w, fmax_hz, prestress, eulerian, jobs=jobs)
     curves = [_finish_curve(c) for part in parts for c in part]
     curves.sort(key=lambda c: (c["f0_hz"], c["h"], c["whirl"] == "bw"))
     rr = model.geometry.rolling_radius
     kmh = None if rr is None else w * rr * 3.6
-    return CampbellResult(w, kmh, curves, harmonics, fmax_hz, prestress, model.n)
+    return CampbellResult(w, kmh, curves, harmonics, fmax_hz, prestress, model.n, {"eulerian": eulerian})

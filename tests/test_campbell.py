@@ -19,7 +19,8 @@ SIGN = {"fw": 1, "bw": -1, "-": 0}
 
 @pytest.fixture(scope="module")
 def campbell(coarse_wheelset):
-    return run_campbell(coarse_wheelset, SPEEDS, harmonics=range(0, 4), fmax_hz=1200.0)
+    """Both frames solved as eigenproblems, independently (eulerian="solve")."""
+    return run_campbell(coarse_wheelset, SPEEDS, harmonics=range(0, 4), fmax_hz=1200.0, eulerian="solve")
 
 
 def test_every_curve_is_tracked_at_every_speed_with_continuous_shape(campbell):
@@ -52,6 +53,18 @@ def test_eulerian_curve_is_lagrangian_shifted_by_h_omega(campbell):
         # a forward wave is forward in the fixed frame as well
         if c["whirl"] == "fw":
             assert set(c["fE_whirl"]) == {"fw"}
+
+
+def test_rayleigh_eulerian_frequencies_equal_the_solved_ones(campbell, coarse_wheelset):
+    """The default fast path (omega_E from the Eq. 34 operator at the tracked shape) against the Eq. (34)
+    eigen-solutions; both leave a small Eq. (34) residual."""
+    fast = run_campbell(coarse_wheelset, SPEEDS, harmonics=range(0, 4), fmax_hz=1200.0)
+    assert fast.extra["eulerian"] == "rayleigh" and campbell.extra["eulerian"] == "solve"
+    assert [(c["h"], c["whirl"]) for c in fast.curves] == [(c["h"], c["whirl"]) for c in campbell.curves]
+    for a, b in zip(fast.curves, campbell.curves):
+        np.testing.assert_allclose(a["fL_hz"], b["fL_hz"], rtol=1e-9)
+        np.testing.assert_allclose(a["fE_hz"], b["fE_hz"], rtol=1e-9)
+        assert np.max(a["resid_E"]) < 1e-4 and np.max(b["resid_E"]) < 1e-4
 
 
 def test_fixed_frame_crossing_is_followed_by_shape(campbell):
@@ -94,16 +107,18 @@ def test_result_serialises_and_plots(campbell, tmp_path):
 
 def test_free_body_rigid_translation_is_fixed_in_space(free_shaft):
     """A free shaft's rigid h = 1 translations: seen from the track they stand still (f_E = 0), seen from
-    the rotating body they turn backward once per revolution (f_L = Omega / 2 pi)."""
+    the rotating body they turn backward once per revolution (f_L = Omega / 2 pi). Rigid modes are
+    defective (Jordan) zero eigenvalues at rest, resolved by Arnoldi only to about sqrt(eps): hence the
+    looser tolerances."""
     W = np.array([0.0, 50.0, 100.0])
     res = run_campbell(free_shaft, W, harmonics=[0, 1], fmax_hz=2000.0)
     rigid1 = [c for c in res.curves if c["rigid"] and c["h"] == 1]
     assert len(rigid1) == 4 and all(c["f0_hz"] == 0.0 for c in rigid1)
-    fixed_in_space = [c for c in rigid1 if np.all(np.abs(c["fE_hz"]) <= 1e-6 * W[-1] / TWO_PI)]
+    fixed_in_space = [c for c in rigid1 if np.all(np.abs(c["fE_hz"]) <= 1e-4 * W[-1])]
     assert len(fixed_in_space) >= 2
     for c in fixed_in_space:
         assert c["whirl"] == "bw"
-        np.testing.assert_allclose(c["fL_hz"], W / TWO_PI, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(c["fL_hz"][1:], W[1:] / TWO_PI, rtol=1e-4)
     elastic = [c for c in res.curves if not c["rigid"]]
     assert elastic and all(np.isfinite(c["fL_hz"]).all() and c["f0_hz"] > 100.0 for c in elastic)
 
@@ -151,10 +166,10 @@ def shaft_file(tmp_path_factory):
 def test_cli_campbell_json_and_png(shaft_file, tmp_path, capsys):
     out, png = tmp_path / "c.json", tmp_path / "c.png"
     rc = main(["campbell", "--geometry", str(shaft_file), "--speeds-kmh", "0:20:3", "--harmonics", "0-2",
-               "--fmax", "2500", "--json", str(out), "--png", str(png)])
+               "--fmax", "2500", "--eulerian", "solve", "--json", str(out), "--png", str(png)])
     assert rc == 0
     d = json.loads(out.read_text())
-    assert {"omega_rad_s", "speed_kmh", "curves", "harmonics", "fmax_hz"} <= set(d)
+    assert {"omega_rad_s", "speed_kmh", "curves", "harmonics", "fmax_hz"} <= set(d) and d["eulerian"] == "solve"
     assert d["speed_kmh"] == pytest.approx([0.0, 10.0, 20.0])
     assert d["omega_rad_s"] == pytest.approx([0.0, 10 / 3.6 / 0.05, 20 / 3.6 / 0.05])
     assert d["curves"] and all({"h", "whirl", "f0_hz", "fL_hz", "fE_hz"} <= set(c) for c in d["curves"])

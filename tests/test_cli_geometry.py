@@ -89,5 +89,5 @@ def test_console_script_help(sub):
     assert out.returncode == 0, out.stderr
     assert f"usage: flexwheel {sub}" in out.stdout
     for opt in {"geometry": ["--write", "--force", "--png"],
-                "campbell": ["--speeds-kmh", "--harmonics", "--fmax", "--prestress", "--png", "--json"]}[sub]:
+                "campbell": ["--speeds-kmh", "--harmonics", "--fmax", "--prestress", "--eulerian", "--png", "--json"]}[sub]:
         assert opt in out.stdout

@@ -98,7 +98,8 @@ def test_computed_signal_is_harmonically_pure(coarse_wheelset):
         if h in PASSED_16:
             continue
         assert spec16[h] < 1e-12 * spec16[1], h
-        assert spec1[h] > 1e-3 * spec1[1], h  # the single gauge does carry it
+        if h <= 7:
+            assert spec1[h] > 1e-3 * spec1[1], h  # the single gauge does carry it
 
 
 def test_static_gain_calibrates_the_mean_force(coarse_wheelset):

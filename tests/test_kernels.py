@@ -220,3 +220,19 @@ def test_axis_cut_model_is_seen_by_both_domains(vmodel, omega):
     it.set_state(*_random_state(vmodel, H))
     U, _ = it.state()
     assert np.all(U[3][:, 3 * np.flatnonzero(r < 0.05)[:, None] + np.arange(3)] == 0)
+
+
+def test_consistent_mass_model_is_lumped_for_the_integrator(vmodel, omega):
+    from flexwheel.model.system import assemble_model
+
+    from flexwheel.kernels.verify_geometry import verification_geometry
+
+    consistent = assemble_model(verification_geometry(0.08, 1))
+    U, Vv = _random_state(vmodel, H)
+    out = []
+    for m in (consistent, vmodel):
+        it = make_integrator(m, omega, H)
+        it.set_state(U, Vv)
+        it.step(50, np.full((50, 2, 2), 1e5))
+        out.append(it.state()[0])
+    np.testing.assert_array_equal(out[0], out[1])

@@ -74,6 +74,17 @@ def test_response_equals_a_direct_solve_of_the_paper_blocks(coarse_wheelset, dam
     assert np.abs(fd - r.velocity(t)).max() <= 1e-5 * np.abs(r.velocity(t)).max()
 
 
+def test_lumped_mass_model_matches_its_direct_block_solve(coarse_wheelset):
+    m = coarse_wheelset.lumped()
+    t = np.array([0.0, 0.017])
+    tones = TONES[:2]
+    U = harmonic_response(m, W300, [0, 1], tones).displacement(t)
+    for h in (0, 1):
+        ref = paper_block_response(m, h, W300, tones, t)
+        got = U[:, h, 0, :] if h == 0 else np.concatenate([U[:, h, 0, :], U[:, h, 1, :]], axis=1)
+        assert np.abs(got - ref).max() <= 1e-9 * np.abs(ref).max(), h
+
+
 def test_eulerian_frame_gives_the_same_response(coarse_wheelset):
     m = coarse_wheelset
     t = np.array([0.0, 0.02])

@@ -45,6 +45,9 @@ def add_arguments(p) -> None:
     p.add_argument("--harmonics", type=parse_harmonics, default=list(range(9)), help="nodal diameters, e.g. 0-8 (default)")
     p.add_argument("--fmax", type=finite_float("fmax"), default=3000.0, help="highest non-rotating frequency, Hz (default 3000)")
     p.add_argument("--prestress", action="store_true", help="add the geometric stiffness of the centrifugal pre-stress")
+    p.add_argument("--eulerian", choices=("rayleigh", "solve"), default="rayleigh",
+                   help="fixed-frame frequencies from the Eq. (34) operator at each tracked shape (rayleigh, default) "
+                        "or from its own eigen-solution at every speed (solve: twice the work)")
     p.add_argument("--png", metavar="OUT", help="write the two-panel figure (PNG)")
     p.add_argument("--json", metavar="OUT", help="write the tracked curves as JSON")
 
@@ -64,7 +67,7 @@ def run(args) -> int:
         if rr is None:
             raise AnalysisError("speeds-kmh: the geometry has no rolling_radius; give --omegas in rad/s instead")
         omegas = omega_from_speed(args.speeds_kmh, rr)
-    result = run_campbell(model, omegas, args.harmonics, args.fmax, prestress=args.prestress)
+    result = run_campbell(model, omegas, args.harmonics, args.fmax, prestress=args.prestress, eulerian=args.eulerian)
     print(campbell_table(result))
     if args.json:
         result.to_json(args.json)

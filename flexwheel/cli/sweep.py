@@ -29,7 +29,8 @@ def add_arguments(p) -> None:
 
 def table(d: dict) -> str:
     f = np.asarray(d["freq_hz"])
-    lines = [f"Qm/Qa (small signal, {d['definition'][:60]}...) at the frequency nearest:",
+    lines = ["Qm/Qa = amplitude of the Qm component at the excitation frequency / Q1 (small signal; JSON 'definition'), "
+             "at the sweep frequency nearest:",
              f"{'km/h':>6} " + " ".join(f"{x:>9g} Hz" for x in REPORT_HZ)]
     for v, r in zip(d["speeds_kmh"], d["ratio"]):
         vals = [r[int(np.argmin(np.abs(f - x)))] for x in REPORT_HZ]
