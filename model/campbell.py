@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .modal import (TWO_PI, AnalysisError, _check_request, harmonic_spectrum, map_harmonics, mass_mac,
+from .modal import (TWO_PI, AnalysisError, _check_request, harmonic_spectrum, map_harmonics, mass_mac, prepare,
                     nonrotating_modes, rayleigh_omega)
 from .system import AxisymmetricModel
 
@@ -215,6 +215,7 @@ def run_campbell(model: AxisymmetricModel, omegas, harmonics=range(9), fmax_hz: 
     _check_request(float(w[-1]), harmonics, fmax_hz)
     if eulerian not in ("rayleigh", "solve"):
         raise AnalysisError(f"eulerian: expected 'rayleigh' or 'solve', got {eulerian!r}")
+    prepare(model, harmonics, prestress)
     parts = map_harmonics(track_harmonic, model, harmonics, w, fmax_hz, prestress, eulerian, jobs=jobs)
     curves = [_finish_curve(c) for part in parts for c in part]
     curves.sort(key=lambda c: (c["f0_hz"], c["h"], c["whirl"] == "bw"))

@@ -365,6 +365,12 @@ def _call_shared(args):
     return fn(_SHARED["model"], h, *rest)
 
 
+def prepare(model: AxisymmetricModel, harmonics, prestress: bool = False) -> None:
+    """Build the cached reduced matrices (and the pre-stress) once, before worker processes fork."""
+    for h in sorted({min(int(h), 2) for h in harmonics}):
+        model.reduced_bases(h, prestress)
+
+
 def map_harmonics(fn, model, harmonics, *rest, jobs: int | None = None) -> list:
     """[fn(model, h, *rest) for h in harmonics], over forked worker processes when jobs > 1.
 
@@ -398,6 +404,7 @@ def run_modes(model: AxisymmetricModel, omega: float, harmonics=range(0, 9), fma
     harmonics = [int(h) for h in harmonics]
     _check_request(omega, harmonics, fmax_hz)
     wmax = TWO_PI * fmax_hz
+    prepare(model, harmonics, prestress)
     rows = [r for part in map_harmonics(_paired_modes, model, harmonics, omega, fmax_hz, prestress, jobs=jobs)
             for r in part]
     rows.sort(key=lambda o: (o["w0"], o["h"], o["whirl"] == "bw"))

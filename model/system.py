@@ -171,22 +171,46 @@ class AxisymmetricModel:
         return Tr
 
     # -- equations of motion, complex harmonic form ------------------------------------------------
+    def reduced_bases(self, h: int, prestress: bool = False) -> dict:
+        """M, B, G^, A, C, P S (and the pre-stress A_g, C_g, P S_g) reduced with T_h, cached.
+
+        T_h depends on h only through h = 0, 1 or >= 2, so three reductions serve every harmonic.
+        """
+        cache = self.__dict__.setdefault("_reduced_cache", {})
+        key = (min(h, 2), prestress)
+        if key not in cache:
+            Tm = self.reduction(h)
+            P = sp.diags_array(self.theta_sign)
+
+            def red(X):
+                return (Tm.T @ X @ Tm).tocsc()
+
+            out = {"M": red(self.M), "B": red(self.B), "G": red(self.G_hat), "A": red(self.A), "C": red(self.C),
+                   "PS": red(P @ self.S)}
+            if prestress:
+                Ag, Cg, Sg = self.geometric_bases
+                out |= {"Ag": red(Ag), "Cg": red(Cg), "PSg": red(P @ Sg)}
+            cache[key] = out
+        return cache[key]
+
+    def _reduced_stiffness(self, h, omega, prestress):
+        r = self.reduced_bases(h, prestress)
+        K = r["A"] - h * r["PS"] + h * h * r["C"]
+        if prestress:
+            K = K + omega**2 * (r["Ag"] - h * r["PSg"] + h * h * r["Cg"])
+        return r, K
+
     def lagrangian(self, h: int, omega: float, prestress: bool = False):
         """(M, W, K) of Eq. (26) (Eq. 25 / 2 for h = 0), reduced: L(w) = K + w W - w^2 M, real symmetric."""
-        Tm = self.reduction(h)
-        M = Tm.T @ self.M @ Tm
-        W = Tm.T @ (-omega * self.G_hat) @ Tm
-        K = Tm.T @ (self.harmonic_stiffness(h, omega, prestress) - omega**2 * self.B) @ Tm
-        return M.tocsc(), W.tocsc(), K.tocsc()
+        r, K = self._reduced_stiffness(h, omega, prestress)
+        return r["M"], (-omega * r["G"]).tocsc(), (K - omega**2 * r["B"]).tocsc()
 
     def eulerian(self, h: int, omega: float, prestress: bool = False):
         """(M, W, K) of Eq. (34) (Eq. 35 / 2 for h = 0), reduced: E(w) = K + w W - w^2 M, real symmetric."""
-        Tm = self.reduction(h)
-        M = Tm.T @ self.M @ Tm
-        W = Tm.T @ (-omega * (self.G_hat + 2 * h * self.M)) @ Tm
-        K = Tm.T @ (self.harmonic_stiffness(h, omega, prestress) - omega**2 * (self.B + h * h * self.M)
-                    - h * omega**2 * self.G_hat) @ Tm
-        return M.tocsc(), W.tocsc(), K.tocsc()
+        r, K = self._reduced_stiffness(h, omega, prestress)
+        W = -omega * (r["G"] + 2 * h * r["M"])
+        K = K - omega**2 * (r["B"] + h * h * r["M"]) - h * omega**2 * r["G"]
+        return r["M"], W.tocsc(), K.tocsc()
 
     def real_blocks(self, h: int, omega: float, frame: str = "lagrangian", prestress: bool = False):
         """The paper's real (M, C, K), Eqs. (25)/(26) or (34)/(35), unreduced (6N, or 3N for h = 0)."""

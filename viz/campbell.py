@@ -38,7 +38,8 @@ def plot_campbell(result, path) -> None:
                             color=colour, xytext=(2, 0), textcoords="offset points", va="center")
         ax.set_title(title)
         ax.set_xlabel(xlabel)
-        ax.set_ylim(0, result.fmax_hz * 1.05)
+        ax.set_ylim(0, 1.03 * max([result.fmax_hz] + [float(np.nanmax(c[k])) for c in result.curves
+                                                         for k in ("fL_hz", "fE_hz") if np.isfinite(c[k]).any()]))
         ax.set_xlim(x[0], x[-1] + 0.08 * (x[-1] - x[0] if x[-1] > x[0] else 1.0))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("frequency (Hz)")
@@ -46,7 +47,7 @@ def plot_campbell(result, path) -> None:
     handles += [Line2D([], [], color="k", ls=STYLE[w], label=lab)
                 for w, lab in (("fw", "forward"), ("bw", "backward"), ("-", "h = 0"))]
     handles.append(Line2D([], [], color="0.6", ls="-.", label="h Ω / 2π"))
-    axes[1].legend(handles=handles, fontsize=7, loc="upper left", ncol=2)
+    fig.legend(handles=handles, fontsize=8, loc="outside lower center", ncol=len(handles))
     fig.suptitle("Campbell diagram" + (" (with centrifugal pre-stress)" if result.prestress else ""))
     fig.savefig(path, dpi=130)
     plt.close(fig)
