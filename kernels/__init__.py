@@ -85,7 +85,9 @@ def make_integrator(model, omega, harmonics, frame="lagrangian", backend="numpy"
     The integrated system has the HRZ-lumped mass: a model with a consistent mass is lumped here
     (``model.lumped()``); compare with frequency-domain results of ``model.lumped()``.
     dt None: safety * min over the harmonics of dt_critical (power iteration per harmonic); a dt above that
-    minimum is refused. damping: Rayleigh alpha M + beta K_h(Omega = 0) (beta lowers dt_critical).
+    minimum is refused. damping: Rayleigh alpha M + beta K_h(Omega = 0) (beta lowers dt_critical); it acts on
+    the velocities of the frame integrated (material velocities in the Lagrangian frame, as ``response.Rayleigh``;
+    fixed-frame W-dot in the Eulerian one). alpha is implicit (in the Cayley kick), beta K v explicit with v_n.
     Forces of ``step`` are sampled at the step midpoints (``Integrator.sample_times``).
     dt_critical: {h: dt} from an earlier integrator of the same system (skips the power iterations).
     """

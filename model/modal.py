@@ -367,8 +367,8 @@ def _call_shared(args):
 
 def prepare(model: AxisymmetricModel, harmonics, prestress: bool = False) -> None:
     """Build the cached reduced matrices (and the pre-stress) once, before worker processes fork."""
-    for h in sorted({min(int(h), 2) for h in harmonics}):
-        model.reduced_bases(h, prestress)
+    for h in harmonics:
+        model.reduced_bases(int(h), prestress)
 
 
 def map_harmonics(fn, model, harmonics, *rest, jobs: int | None = None) -> list:

@@ -174,10 +174,11 @@ class AxisymmetricModel:
     def reduced_bases(self, h: int, prestress: bool = False) -> dict:
         """M, B, G^, A, C, P S (and the pre-stress A_g, C_g, P S_g) reduced with T_h, cached.
 
-        T_h depends on h only through h = 0, 1 or >= 2, so three reductions serve every harmonic.
+        T_h depends on h only through its free dofs and the h = 1 axis tie, so harmonics that share
+        them (every h >= 2 of a plain model) share one reduction.
         """
         cache = self.__dict__.setdefault("_reduced_cache", {})
-        key = (min(h, 2), prestress)
+        key = (h == 1, hash(self.free_dofs(h).tobytes()), prestress)
         if key not in cache:
             Tm = self.reduction(h)
             P = sp.diags_array(self.theta_sign)
