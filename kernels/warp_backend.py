@@ -1,8 +1,12 @@
 """Warp backend (devices 'cpu' and 'cuda'): one kernel thread per (node, harmonic), float64.
 
-A thread gathers its node's three CSR rows of A, C, S once for its harmonic (``row_force``: the
-(A + h^2 C) and h S terms of K_h on the cos/sin pair), adds the lumped per-node terms, and applies the
-implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'.
+The union CSR of A, C, S is regrouped into 3x3 node blocks (``node_blocks``: ~11 blocks a node on the default
+wheelset, each [A | C | S] in 27 consecutive values). A thread walks its node's blocks once (``node_force``: the
+(A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows), adds the lumped per-node terms, and
+applies the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R,
+u_{n+3/2} = u_{n+1/2} + dt v'. Threads of one node are consecutive harmonics, so their block loads are one
+broadcast each, their state loads x[j, k] are contiguous, and the per-harmonic 6x6 tables are stored harmonic
+fastest (``harmonic_minor``) for the same reason.
 The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA a block
 of steps is captured once into a graph (wp.ScopedCapture) and replayed; on the CPU one launch of a serial
 kernel runs the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a
@@ -17,25 +21,58 @@ from .integrator import BLOCK, LIMIT
 from .operators import StepTables
 
 wp.config.quiet = True
+wp.set_module_options({"enable_backward": False})
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
+vec3d = wp.vec3d
 WLIMIT = wp.constant(wp.float64(LIMIT))
 
 
+def node_blocks(tab: StepTables):
+    """(bptr, bcol, bval): the union CSR of A, C, S regrouped into 3x3 node blocks (block-CSR over nodes).
+
+    bval holds per block [A (9) | C (9) | S (9)], each row-major; entries outside the union pattern are 0."""
+    N = tab.n_nodes
+    rows = np.repeat(np.arange(3 * N, dtype=np.int64), np.diff(tab.indptr))
+    cols = tab.indices.astype(np.int64)
+    keys, block = np.unique((rows // 3) * N + cols // 3, return_inverse=True)
+    bptr = np.searchsorted(keys // N, np.arange(N + 1)).astype(np.int32)
+    bval = np.zeros((len(keys), 3, 9))
+    loc = 3 * (rows % 3) + cols % 3
+    for m, vals in enumerate((tab.a, tab.c, tab.s)):
+        bval[block, m, loc] = vals
+    return bptr, (keys % N).astype(np.int32), bval.ravel()
+
+
+def harmonic_minor(M: np.ndarray) -> np.ndarray:
+    """(ncls, nh, 6, 6) per-class, per-harmonic 6x6 tables -> flat (ncls, 36, nh): the harmonic index fastest, so
+    the threads of a node (consecutive harmonics) read consecutive addresses."""
+    return np.ascontiguousarray(M.reshape(M.shape[0], M.shape[1], 36).transpose(0, 2, 1)).ravel()
+
+
 @wp.func
-def row_force(row: int, k: int, h: wp.float64, indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
-              va: wp.array(dtype=wp.float64), vc: wp.array(dtype=wp.float64), vs: wp.array(dtype=wp.float64),
-              x: wp.array3d(dtype=wp.float64)):
-    kc = wp.float64(0.0)
-    ks = wp.float64(0.0)
-    for nz in range(indptr[row], indptr[row + 1]):
-        j = indices[nz]
-        d = va[nz] + h * h * vc[nz]
-        hs = h * vs[nz]
-        xc = x[j, k, 0]
-        xs = x[j, k, 1]
-        kc = kc + d * xc + hs * xs
-        ks = ks + d * xs - hs * xc
-    return wp.vec2d(kc, ks)
+def block_row(bval: wp.array(dtype=wp.float64), q: int, h: wp.float64, xc: vec3d, xs: vec3d):
+    """Row (offset q in a block) of (A + h^2 C, h S) on a neighbour's cos/sin 3-vectors: the K_h pair terms."""
+    d = vec3d(bval[q], bval[q + 1], bval[q + 2]) + (h * h) * vec3d(bval[q + 9], bval[q + 10], bval[q + 11])
+    e = h * vec3d(bval[q + 18], bval[q + 19], bval[q + 20])
+    return wp.vec2d(wp.dot(d, xc) + wp.dot(e, xs), wp.dot(d, xs) - wp.dot(e, xc))
+
+
+@wp.func
+def node_force(i: int, k: int, h: wp.float64, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32),
+               bval: wp.array(dtype=wp.float64), x: wp.array3d(dtype=wp.float64)):
+    """K_h [P~; P-] on node i's 6-vector [r~, theta~, z~, r-, theta-, z-] for harmonic k: one pass of its blocks."""
+    f0 = wp.vec2d()
+    f1 = wp.vec2d()
+    f2 = wp.vec2d()
+    for b in range(bptr[i], bptr[i + 1]):
+        j = 3 * bcol[b]
+        xc = vec3d(x[j, k, 0], x[j + 1, k, 0], x[j + 2, k, 0])
+        xs = vec3d(x[j, k, 1], x[j + 1, k, 1], x[j + 2, k, 1])
+        q = 27 * b
+        f0 = f0 + block_row(bval, q, h, xc, xs)
+        f1 = f1 + block_row(bval, q + 3, h, xc, xs)
+        f2 = f2 + block_row(bval, q + 6, h, xc, xs)
+    return vec6d(f0[0], f1[0], f2[0], f0[1], f1[1], f2[1])
 
 
 @wp.func
@@ -55,16 +92,16 @@ def store6(x: wp.array3d(dtype=wp.float64), i: int, k: int, y: vec6d):
 
 
 @wp.func
-def row6(M: wp.array(dtype=wp.float64), base: int, y: vec6d):
-    return (M[base] * y[0] + M[base + 1] * y[1] + M[base + 2] * y[2] + M[base + 3] * y[3] + M[base + 4] * y[4]
-            + M[base + 5] * y[5])
+def row6(M: wp.array(dtype=wp.float64), base: int, st: int, y: vec6d):
+    return (M[base] * y[0] + M[base + st] * y[1] + M[base + 2 * st] * y[2] + M[base + 3 * st] * y[3]
+            + M[base + 4 * st] * y[4] + M[base + 5 * st] * y[5])
 
 
 @wp.func
-def matvec6(M: wp.array(dtype=wp.float64), base: int, y: vec6d):
-    """(6x6 row-major block of M at base) @ y, element by element (no 6x6 matrix copied into registers)."""
-    return vec6d(row6(M, base, y), row6(M, base + 6, y), row6(M, base + 12, y), row6(M, base + 18, y),
-                 row6(M, base + 24, y), row6(M, base + 30, y))
+def matvec6(M: wp.array(dtype=wp.float64), base: int, st: int, y: vec6d):
+    """(6x6 matrix of M, element (r, c) at base + (6 r + c) st) @ y, element by element."""
+    return vec6d(row6(M, base, st, y), row6(M, base + 6 * st, st, y), row6(M, base + 12 * st, st, y),
+                 row6(M, base + 18 * st, st, y), row6(M, base + 24 * st, st, y), row6(M, base + 30 * st, st, y))
 
 
 @wp.func
@@ -78,8 +115,7 @@ def bad6(y: vec6d):
 
 @wp.func
 def node_step(i: int, k: int, j: int,
-              indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
-              va: wp.array(dtype=wp.float64), vc: wp.array(dtype=wp.float64), vs: wp.array(dtype=wp.float64),
+              bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
               uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
               uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
               mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
@@ -90,18 +126,13 @@ def node_step(i: int, k: int, j: int,
               omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int,
               flag: wp.array(dtype=wp.int32)):
     h = hval[k]
-    e0 = row_force(3 * i, k, h, indptr, indices, va, vc, vs, uh_in)
-    e1 = row_force(3 * i + 1, k, h, indptr, indices, va, vc, vs, uh_in)
-    e2 = row_force(3 * i + 2, k, h, indptr, indices, va, vc, vs, uh_in)
+    nh = hval.shape[0]
     u6 = node6(uh_in, i, k)
     v6 = node6(v_in, i, k)
     m = mass[i]
-    r6 = -vec6d(e0[0], e1[0], e2[0], e0[1], e1[1], e2[1]) - m * matvec6(D6, 36 * k, u6)
+    r6 = -node_force(i, k, h, bptr, bcol, bval, uh_in) - m * matvec6(D6, k, nh, u6)
     if beta > wp.float64(0.0):
-        g0 = row_force(3 * i, k, h, indptr, indices, va, vc, vs, v_in)
-        g1 = row_force(3 * i + 1, k, h, indptr, indices, va, vc, vs, v_in)
-        g2 = row_force(3 * i + 2, k, h, indptr, indices, va, vc, vs, v_in)
-        r6 = r6 - beta * vec6d(g0[0], g1[0], g2[0], g0[1], g1[1], g2[1])
+        r6 = r6 - beta * node_force(i, k, h, bptr, bcol, bval, v_in)
     li = load_index[i]
     if li >= 0:
         fr = wp.float64(0.0)
@@ -123,8 +154,8 @@ def node_step(i: int, k: int, j: int,
         r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
     if h == wp.float64(0.0):
         r6 = r6 + vec6d(fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    base = 36 * (cls[i, k] * hval.shape[0] + k)
-    vn = matvec6(Av, base, v6) + (dt / m) * matvec6(Af, base, r6)
+    base = 36 * nh * cls[i, k] + k
+    vn = matvec6(Av, base, nh, v6) + (dt / m) * matvec6(Af, base, nh, r6)
     un = u6 + dt * vn
     store6(v_out, i, k, vn)
     store6(uh_out, i, k, un)
@@ -133,8 +164,8 @@ def node_step(i: int, k: int, j: int,
 
 
 @wp.kernel
-def step_kernel(j: int, indptr: wp.array(dtype=wp.int32), indices: wp.array(dtype=wp.int32),
-                va: wp.array(dtype=wp.float64), vc: wp.array(dtype=wp.float64), vs: wp.array(dtype=wp.float64),
+def step_kernel(j: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32),
+                bval: wp.array(dtype=wp.float64),
                 uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
                 uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
                 mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
@@ -145,14 +176,13 @@ def step_kernel(j: int, indptr: wp.array(dtype=wp.int32), indices: wp.array(dtyp
                 omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int,
                 flag: wp.array(dtype=wp.int32)):
     i, k = wp.tid()
-    node_step(i, k, j, indptr, indices, va, vc, vs, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
+    node_step(i, k, j, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
               load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 @wp.kernel
-def block_kernel(nsteps: int, n_nodes: int, nh: int, indptr: wp.array(dtype=wp.int32),
-                 indices: wp.array(dtype=wp.int32),
-                 va: wp.array(dtype=wp.float64), vc: wp.array(dtype=wp.float64), vs: wp.array(dtype=wp.float64),
+def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: wp.array(dtype=wp.int32),
+                 bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
                  uh_a: wp.array3d(dtype=wp.float64), v_a: wp.array3d(dtype=wp.float64),
                  uh_b: wp.array3d(dtype=wp.float64), v_b: wp.array3d(dtype=wp.float64),
                  mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
@@ -167,10 +197,10 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, indptr: wp.array(dtype=wp.i
         for i in range(n_nodes):
             for k in range(nh):
                 if s % 2 == 0:
-                    node_step(i, k, s, indptr, indices, va, vc, vs, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
                 else:
-                    node_step(i, k, s, indptr, indices, va, vc, vs, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
@@ -190,10 +220,11 @@ class WarpBackend:
         def arr(x, dtype=wp.float64):
             return wp.array(np.ascontiguousarray(x), dtype=dtype, device=d)
 
+        bptr, bcol, bval = node_blocks(tab)
         self.const = dict(
-            indptr=arr(tab.indptr, wp.int32), indices=arr(tab.indices, wp.int32), va=arr(tab.a), vc=arr(tab.c),
-            vs=arr(tab.s), mass=arr(tab.mass), cls=arr(tab.cls, wp.int32), Av=arr(tab.Av.ravel()),
-            Af=arr(tab.Af.ravel()), D6=arr(tab.D6.ravel()), hval=arr(tab.harmonics),
+            bptr=arr(bptr, wp.int32), bcol=arr(bcol, wp.int32), bval=arr(bval), mass=arr(tab.mass),
+            cls=arr(tab.cls, wp.int32), Av=arr(harmonic_minor(tab.Av)), Af=arr(harmonic_minor(tab.Af)),
+            D6=arr(harmonic_minor(tab.D6[None])), hval=arr(tab.harmonics),
             load_index=arr(tab.load_index, wp.int32),
             load_table=arr(tab.load_table.reshape(len(tab.load_table), 3, self.nq)
                            if len(tab.load_table) else np.zeros((1, 3, self.nq))),
@@ -232,7 +263,7 @@ class WarpBackend:
 
     def _step_inputs(self, j, src, dst):
         c = self.const
-        return [j, c["indptr"], c["indices"], c["va"], c["vc"], c["vs"], src[0], src[1], dst[0], dst[1], c["mass"],
+        return [j, c["bptr"], c["bcol"], c["bval"], src[0], src[1], dst[0], dst[1], c["mass"],
                 c["cls"], c["Av"], c["Af"], c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces,
                 self.taus, self.fc0, *self.scalars, self.flag]
 
@@ -267,7 +298,7 @@ class WarpBackend:
         a, b = self.bufs[self.cur], self.bufs[1 - self.cur]
         c = self.const
         wp.launch(block_kernel, dim=1, device=self.device,
-                  inputs=[m, self.tab.n_nodes, self.tab.nh, c["indptr"], c["indices"], c["va"], c["vc"], c["vs"],
+                  inputs=[m, self.tab.n_nodes, self.tab.nh, c["bptr"], c["bcol"], c["bval"],
                           a[0], a[1], b[0], b[1], c["mass"], c["cls"], c["Av"], c["Af"], c["D6"], c["hval"],
                           c["load_index"], c["load_table"], self.forces, self.taus, self.fc0, *self.scalars,
                           self.flag])
