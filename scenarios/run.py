@@ -229,10 +229,13 @@ class Progress:
         self.stream = stream or sys.stderr
         self.start = wallclock.perf_counter()
         self.last = -1.0
+        # on a terminal the line is redrawn 4 times a second; in a log, one line every 10 s
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.every = 0.25 if self.tty else 10.0
 
     def update(self, t: float, steps: int, force: bool = False) -> None:
         now = wallclock.perf_counter()
-        if not self.enabled or (not force and now - self.last < 0.25):
+        if not self.enabled or (not force and now - self.last < self.every):
             return
         self.last = now
         el = now - self.start
@@ -241,12 +244,13 @@ class Progress:
         eta = (self.n_steps - steps) / rate if rate > 0 else float("nan")
         bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
         eta_s = f"{int(eta // 60)}:{int(eta % 60):02d}" if math.isfinite(eta) else "--:--"
-        self.stream.write(f"\r  t = {t:.4f} / {self.t_end:.4f} s [{bar}] {100 * frac:5.1f}%  "
-                          f"{rate:8.0f} steps/s  ETA {eta_s} ")
+        start, end = ("\r", "") if self.tty else ("", "\n")
+        self.stream.write(f"{start}  t = {t:.4f} / {self.t_end:.4f} s [{bar}] {100 * frac:5.1f}%  "
+                          f"{rate:8.0f} steps/s  ETA {eta_s} {end}")
         self.stream.flush()
 
     def done(self) -> None:
-        if self.enabled:
+        if self.enabled and self.tty:
             self.stream.write("\n")
             self.stream.flush()
 

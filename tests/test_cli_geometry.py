@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -83,7 +85,8 @@ def test_missing_geometry_file_is_a_clear_error(tmp_path, capsys):
 
 @pytest.mark.parametrize("sub", ["geometry", "campbell"])
 def test_console_script_help(sub):
-    exe = shutil.which("flexwheel")
+    # the console script sits beside the interpreter that runs the tests (the venv need not be activated)
+    exe = shutil.which("flexwheel", path=str(Path(sys.executable).parent))
     assert exe, "the flexwheel console script is not installed"
     out = subprocess.run([exe, sub, "--help"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
