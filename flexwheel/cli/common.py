@@ -62,3 +62,18 @@ def omega_of(args, geo) -> float:
     if v < 0:
         raise AnalysisError(f"speed-kmh: must be >= 0, got {v:g}")
     return omega_from_speed(v, geo.rolling_radius) if v else 0.0
+
+
+def write_outputs(d: dict, args, plot: str) -> None:
+    """--json (the dict as is) and --png (``flexwheel.viz.response.<plot>``) of a results dict."""
+    import json
+
+    if getattr(args, "json", None):
+        with open(args.json, "w") as f:
+            json.dump(d, f, indent=1)
+        print(f"wrote {args.json}")
+    if getattr(args, "png", None):
+        from flexwheel.viz import response
+
+        getattr(response, plot)(d, args.png)
+        print(f"wrote {args.png}")

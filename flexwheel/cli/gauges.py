@@ -1,11 +1,10 @@
 """flexwheel gauges: the bridge signal over one revolution for 1-16 gauges (Fig. 5) and speeds (Fig. 7)."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 
-from flexwheel.cli.common import add_geometry_argument, finite_float
+from flexwheel.cli.common import add_geometry_argument, finite_float, write_outputs
 from flexwheel.cli.response import add_instrument_arguments, check_speed, instrument
 
 HELP = "strain-gauge bridge signals under a constant load: five layouts at rest (Fig. 5), 16 gauges at speed (Fig. 7)"
@@ -98,13 +97,5 @@ def run(args) -> int:
     point, contact = instrument(args, model.geometry)
     d = compute(model, args.q, speeds, point, contact, args.harmonics, args.samples)
     print(table(d))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(d, f, indent=1)
-        print(f"wrote {args.json}")
-    if args.png:
-        from flexwheel.viz.response import plot_gauges
-
-        plot_gauges(d, args.png)
-        print(f"wrote {args.png}")
+    write_outputs(d, args, "plot_gauges")
     return 0

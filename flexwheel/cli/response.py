@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
-from flexwheel.cli.common import add_geometry_argument, finite_float
+from flexwheel.cli.common import add_geometry_argument, finite_float, write_outputs
 
 HELP = "applied and measured contact force for a constant + sinusoidal load (the paper's Figs. 8-9, Table 2)"
 MAX_SPEED_KMH = 500.0
@@ -150,13 +149,5 @@ def run(args) -> int:
     d = compute(model, args.speed_kmh, args.q0, args.q1, args.freq_hz, args.layout, point, contact, args.harmonics,
                 args.revolutions, args.samples, damping_of(args))
     print(table(d))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(d, f, indent=1)
-        print(f"wrote {args.json}")
-    if args.png:
-        from flexwheel.viz.response import plot_response
-
-        plot_response(d, args.png)
-        print(f"wrote {args.png}")
+    write_outputs(d, args, "plot_response")
     return 0
