@@ -179,6 +179,21 @@ def test_backends_agree_on_the_cpu():
         assert err <= 1e-9, (key, err)
 
 
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_warp_node_blocks_hold_the_csr(vmodel, omega):
+    """The Warp backend's 3x3 node blocks of A, C, S equal the union CSR entry for entry (zero elsewhere)."""
+    from flexwheel.kernels.warp_backend import node_blocks
+
+    tab = make_integrator(vmodel, omega, H)._tab
+    bptr, bcol, bval = node_blocks(tab)
+    n = 3 * tab.n_nodes
+    blocks = bval.reshape(-1, 3, 3, 3)  # block, [A, C, S], row, column
+    for m, vals in enumerate((tab.a, tab.c, tab.s)):
+        ref = sp.csr_array((vals, tab.indices, tab.indptr), shape=(n, n))
+        got = sp.bsr_array((blocks[:, m], bcol, bptr), shape=(n, n))
+        assert abs(got - ref).max() == 0.0
+
+
 @pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
 def test_follows_frequency_domain_with_dt2_error(frame):
     """Half a revolution at 300 km/h under 100 kN + 25 kN at 100 Hz: error small and O(dt^2)."""
