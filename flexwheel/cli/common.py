@@ -11,7 +11,7 @@ def add_geometry_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--geometry", metavar="FILE", help="TOML geometry file (default: the built-in wheelset)")
 
 
-def load_model(args, prestress_ok: bool = True):
+def load_model(args):
     """Geometry (file or default) -> assembled model."""
     from flexwheel.model.geometry import default_geometry, load_geometry
     from flexwheel.model.system import assemble_model
