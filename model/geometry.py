@@ -6,12 +6,12 @@ the offending field. Units are SI (m, Pa, kg/m^3).
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .validate import number, read_toml
 
 DOF_NAMES = ("r", "theta", "z")
 
@@ -80,13 +80,7 @@ class Geometry:
 
 
 def _finite(x, where: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise GeometryError(f"{where}: expected a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise GeometryError(f"{where}: must be finite, got {x!r}")
-    return v
+    return number(x, where, GeometryError)
 
 
 def _point(p, where: str) -> np.ndarray:
@@ -278,14 +272,7 @@ def geometry_from_dict(d: dict, name: str = "custom") -> Geometry:
 
 def load_geometry(path: str | Path) -> Geometry:
     """Read and validate a TOML geometry file."""
-    path = Path(path)
-    if not path.is_file():
-        raise GeometryError(f"geometry file {str(path)!r} does not exist")
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise GeometryError(f"{path}: not valid TOML ({e})") from None
-    return geometry_from_dict(d, name=path.stem)
+    return geometry_from_dict(read_toml(path, GeometryError, "geometry"), name=Path(path).stem)
 
 
 # ---------------------------------------------------------------------------------------------

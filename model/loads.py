@@ -17,21 +17,15 @@ from typing import Callable
 
 import numpy as np
 
+from .validate import number
+
 
 class LoadError(ValueError):
     """A load description that cannot be evaluated (the message names the field)."""
 
 
 def _number(x, where: str) -> float:
-    if isinstance(x, bool):
-        raise LoadError(f"{where}: expected a number, got {x!r}")
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise LoadError(f"{where}: expected a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise LoadError(f"{where}: must be finite, got {x!r}")
-    return v
+    return number(x, where, LoadError)
 
 
 def _numbers(xs, where: str) -> tuple[float, ...]:

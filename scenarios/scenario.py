@@ -42,6 +42,7 @@ from flexwheel.model.instrumentation import LAYOUTS
 from flexwheel.model.loads import (Constant, ContactLoad, FlatPSD, LoadError, PowerLawPSD, Stochastic, Tones,
                                    bin_powers)
 from flexwheel.model.modal import AnalysisError
+from flexwheel.model.validate import number, read_toml
 
 FRAMES = ("lagrangian", "eulerian")
 INITIAL = ("zero", "static", "steady")
@@ -145,11 +146,7 @@ def _one_of(table: dict, a: str, b: str, where: str, required: bool = True):
 
 
 def _num(x, where: str, lo: float | None = None, lo_open: bool = False, hi: float | None = None) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise ScenarioError(f"{where}: expected a number, got {x!r}")
-    v = float(x)
-    if not math.isfinite(v):
-        raise ScenarioError(f"{where}: must be finite, got {x!r}")
+    v = number(x, where, ScenarioError)
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise ScenarioError(f"{where}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
     if hi is not None and v > hi:
@@ -379,12 +376,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", base: Path | None = None
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file."""
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML ({e})") from None
+    d = read_toml(path, ScenarioError, "scenario")
     return scenario_from_dict(d, name=path.stem, base=path.parent, source=str(path))
 
 
