@@ -27,6 +27,16 @@ class IntegrationError(RuntimeError):
     """The state became non-finite or overflowed; names the step and harmonic where it started."""
 
 
+def padded_block(forces, taus, nq: int):
+    """A block's force samples (BLOCK, nq) and sample times (BLOCK,), zero past the m steps given."""
+    m = len(taus)
+    f = np.zeros((BLOCK, nq))
+    f[:m] = np.asarray(forces).reshape(m, nq)
+    t = np.zeros(BLOCK)
+    t[:m] = taus
+    return m, f, t
+
+
 def projectors(tab: StepTables, codes_unique) -> np.ndarray:
     """(ncls, 6, 6) T T+ of every constraint class (the admissible part of a node's 6-vector)."""
     out = []

@@ -16,7 +16,7 @@ compile, UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s); on 
 import numpy as np
 import taichi as ti
 
-from .integrator import BLOCK, LIMIT
+from .integrator import BLOCK, LIMIT, padded_block
 from .operators import StepTables
 
 UNROLL = 4
@@ -196,11 +196,7 @@ class TaichiBackend:
             self.cur = 1 - self.cur
 
     def advance(self, forces, taus):
-        m = len(taus)
-        f = np.zeros((BLOCK, self.nq))
-        f[:m] = forces.reshape(m, self.nq)
-        t = np.zeros(BLOCK)
-        t[:m] = taus
+        m, f, t = padded_block(forces, taus, self.nq)
         self.forces.from_numpy(f)
         self.taus.from_numpy(t)
         j = 0

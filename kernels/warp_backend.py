@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .integrator import BLOCK, LIMIT
+from .integrator import BLOCK, LIMIT, padded_block
 from .operators import StepTables
 
 wp.config.quiet = True
@@ -274,11 +274,7 @@ class WarpBackend:
         self.cur = 1 - self.cur
 
     def advance(self, forces, taus):
-        m = len(taus)
-        f = np.zeros((BLOCK, self.nq))
-        f[:m] = forces.reshape(m, self.nq)
-        t = np.zeros(BLOCK)
-        t[:m] = taus
+        m, f, t = padded_block(forces, taus, self.nq)
         self.forces.assign(f)
         self.taus.assign(t)
         if self.device.is_cpu:
