@@ -29,11 +29,15 @@ def elasticity(E: float, nu: float) -> np.ndarray:
     return D
 
 
-def _nn(q: PointData, weight: np.ndarray, block: np.ndarray) -> np.ndarray:
-    """sum_q weight N_i N_j (x) block, as (ne, 3nen, 3nen)."""
-    m = np.einsum("eq,eqi,eqj->eij", weight, q.N, q.N)
+def _expand(m: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """(ne, nen, nen) scalar matrix (x) 3x3 block, as (ne, 3nen, 3nen) node-major."""
     ne, nen = m.shape[0], m.shape[1]
     return np.einsum("eij,ab->eiajb", m, block).reshape(ne, 3 * nen, 3 * nen)
+
+
+def _nn(q: PointData, weight: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """sum_q weight N_i N_j (x) block, as (ne, 3nen, 3nen)."""
+    return _expand(np.einsum("eq,eqi,eqj->eij", weight, q.N, q.N), block)
 
 
 def mass(q: PointData, rho: float) -> np.ndarray:
@@ -90,12 +94,6 @@ def stiffness_bases(q: PointData, D: np.ndarray) -> tuple[np.ndarray, np.ndarray
     Kab = np.einsum("eq,eqsi,eqsj->eij", w, Ba, DBb)
     return A, C, Kab - Kab.transpose(0, 2, 1)
 
-
-
-def _expand(m: np.ndarray, block: np.ndarray) -> np.ndarray:
-    """(ne, nen, nen) scalar matrix (x) 3x3 block, as (ne, 3nen, 3nen) node-major."""
-    ne, nen = m.shape[0], m.shape[1]
-    return np.einsum("eij,ab->eiajb", m, block).reshape(ne, 3 * nen, 3 * nen)
 
 
 def geometric_stiffness_bases(q: PointData, stress: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .validate import number, read_toml
+from .validate import number, read_toml, table_keys
 
 DOF_NAMES = ("r", "theta", "z")
 
@@ -167,14 +167,7 @@ def _check_mesh(size, order, where):
 
 
 def _check_keys(table: dict, allowed: set[str], required: set[str], where: str):
-    if not isinstance(table, dict):
-        raise GeometryError(f"{where}: expected a table, got {type(table).__name__}")
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise GeometryError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
-    missing = sorted(required - set(table))
-    if missing:
-        raise GeometryError(f"{where}: missing required key(s) {', '.join(missing)}")
+    table_keys(table, allowed, required, where, GeometryError)
 
 
 def geometry_from_dict(d: dict, name: str = "custom") -> Geometry:

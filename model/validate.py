@@ -18,6 +18,20 @@ def number(x, where: str, error: type[Exception] = ValueError) -> float:
     return v
 
 
+def table_keys(table, allowed: set[str], required: set[str], where: str,
+               error: type[Exception] = ValueError) -> dict:
+    """A TOML table with no unknown and no missing keys, or ``error`` naming the table and the keys."""
+    if not isinstance(table, dict):
+        raise error(f"{where}: expected a table, got {type(table).__name__}")
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise error(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+    missing = sorted(required - set(table))
+    if missing:
+        raise error(f"{where}: missing required key(s) {', '.join(missing)}")
+    return table
+
+
 def read_toml(path: str | Path, error: type[Exception], what: str) -> dict:
     """Parse a TOML file, or ``error`` saying that the ``what`` file is missing or not valid TOML."""
     path = Path(path)

@@ -42,7 +42,7 @@ from flexwheel.model.instrumentation import LAYOUTS
 from flexwheel.model.loads import (Constant, ContactLoad, FlatPSD, LoadError, PowerLawPSD, Stochastic, Tones,
                                    bin_powers)
 from flexwheel.model.modal import AnalysisError
-from flexwheel.model.validate import number, read_toml
+from flexwheel.model.validate import number, read_toml, table_keys
 
 FRAMES = ("lagrangian", "eulerian")
 INITIAL = ("zero", "static", "steady")
@@ -127,15 +127,7 @@ class Scenario:
 
 
 def _keys(table, allowed: set[str], required: set[str], where: str) -> dict:
-    if not isinstance(table, dict):
-        raise ScenarioError(f"{where}: expected a table, got {table!r}")
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
-    missing = sorted(required - set(table))
-    if missing:
-        raise ScenarioError(f"{where}: missing required key(s) {', '.join(missing)}")
-    return table
+    return table_keys(table, allowed, required, where, ScenarioError)
 
 
 def _one_of(table: dict, a: str, b: str, where: str, required: bool = True):
