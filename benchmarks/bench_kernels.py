@@ -6,8 +6,9 @@
 ``prepare`` meshes the default geometry and saves the mesh and the critical time step of every harmonic
 (power iteration, Lagrangian frame at 300 km/h); ``run`` assembles the model from the saved mesh without
 gmsh and times each backend, the NumPy/SciPy reference on the same machine in the same call, and the card's
-device-to-device copy bandwidth (wp.copy of a large array, bytes read + written). Bytes of a step: the
-union CSR of A, C, S once (int32 column + 3 float64 values per entry, row pointers), the state
+device-to-device copy bandwidth (wp.copy of a large array, bytes read + written). Bytes of a step
+(``StepTables.bytes_per_step``): the structural non-zeros of A, C, S once as 3x3 node blocks (12 float64 and an
+int32 column a block, block pointers), the state
 (u_{n+1/2}, v) read and written once (4 x 3N x (H+1) x 2 float64), node masses, class and load indices.
 """
 from __future__ import annotations
@@ -117,15 +118,20 @@ def agreement(model, dtc, H, backend, device, n=256):
     return max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(*out))
 
 
-def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None) -> None:
+def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 256) -> None:
     model, dtc = load_model(mesh)
+    if "warp" in backends:
+        from flexwheel.kernels.warp_backend import WarpBackend
+
+        WarpBackend.threads = warp_threads
     try:
         bw = copy_bandwidth("cuda:0" if device == "cuda" else "cpu")
     except ImportError:
         bw = float("nan")
     lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
              f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
-             f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s", "",
+             f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
+             f"Warp CUDA threads per block: {warp_threads}", "",
              "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy (256 steps at H=8, 16 else) |",
              "|---|---|---|---|---|---|---|---|---|"]
     rows = []
@@ -223,6 +229,7 @@ def main(argv=None) -> int:
     b.add_argument("--backends", default="numpy,warp")
     b.add_argument("--H", default="8,16,32")
     b.add_argument("--out")
+    b.add_argument("--warp-threads", type=int, default=256, help="CUDA threads per block of the Warp step kernel")
     c = sub.add_parser("axis-cut")
     c.add_argument("--size", type=float, default=None)
     c.add_argument("--H", type=int, default=32)
@@ -233,7 +240,8 @@ def main(argv=None) -> int:
     elif args.cmd == "prepare":
         prepare(args.out, args.H)
     else:
-        run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out)
+        run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out,
+            args.warp_threads)
     return 0
 
 

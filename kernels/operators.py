@@ -110,6 +110,69 @@ def kernel_inputs(model, harmonics) -> KernelInputs:
                         np.asarray(model.axis_nodes), loads)
 
 
+# The entries a 3x3 node block (rows, columns r, theta, z) of A, C, S can hold: the in-plane (r, z) and the
+# out-of-plane theta motions decouple in A and C (C is diagonal), S couples theta with r and z only.
+BLOCK_ENTRIES = ((0, R, R), (0, R, Z), (0, Z, R), (0, Z, Z), (0, T, T), (1, R, R), (1, T, T), (1, Z, Z),
+                 (2, R, T), (2, T, R), (2, T, Z), (2, Z, T))
+# The node 6-vector [r~, theta~, z~, r-, theta-, z-] splits the same way for every per-node 6x6 table
+# (velocity, displacement terms, constraint bases): (r, theta) of cos and sin together, z of cos and sin.
+PAIR = (0, 1, 3, 4)
+AXIAL = (2, 5)
+
+
+def node_order(tab: "StepTables") -> np.ndarray:
+    """A node permutation (new -> old) that keeps coupled nodes close: reverse Cuthill-McKee of the node graph.
+
+    The default mesher numbers nodes with neighbours ~500 apart on average; after it ~30, so the neighbours a
+    group of GPU threads reads are mostly in cache."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    N = tab.n_nodes
+    rows = np.repeat(np.arange(3 * N), np.diff(tab.indptr)) // 3
+    G = sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))
+    return reverse_cuthill_mckee(G.tocsr(), symmetric_mode=True).astype(np.int64)
+
+
+def node_blocks(tab: "StepTables", order=None):
+    """(bptr, bcol, bval): A, C, S as 3x3 node blocks (block CSR over nodes, optionally renumbered by ``order``,
+    new -> old), each block's ``BLOCK_ENTRIES`` in 12 consecutive values (bval is (n_blocks, 12)).
+
+    Raises KernelError if a non-zero lies outside BLOCK_ENTRIES (not an axisymmetric harmonic stiffness)."""
+    N = tab.n_nodes
+    order = np.arange(N) if order is None else np.asarray(order)
+    new = np.empty(N, dtype=np.int64)
+    new[order] = np.arange(N)
+    rows = np.repeat(np.arange(3 * N, dtype=np.int64), np.diff(tab.indptr))
+    cols = tab.indices.astype(np.int64)
+    keys, block = np.unique(new[rows // 3] * N + new[cols // 3], return_inverse=True)
+    full = np.zeros((len(keys), 3, 3, 3))
+    for m, vals in enumerate((tab.a, tab.c, tab.s)):
+        full[block, m, rows % 3, cols % 3] = vals
+    bval = np.stack([full[:, m, a, b] for m, a, b in BLOCK_ENTRIES], axis=1)
+    for m, a, b in BLOCK_ENTRIES:
+        full[:, m, a, b] = 0.0
+    if np.any(full != 0.0):
+        m, a, b = np.argwhere(np.any(full != 0.0, axis=0))[0]
+        raise KernelError(f"model: {'ACS'[m]}[{'rtz'[a]}, {'rtz'[b]}] of a node block is non-zero; the node-block "
+                          "kernels hold only the entries of an axisymmetric harmonic stiffness (BLOCK_ENTRIES)")
+    bptr = np.searchsorted(keys // N, np.arange(N + 1)).astype(np.int32)
+    return bptr, (keys % N).astype(np.int32), bval
+
+
+def split6(Mx: np.ndarray) -> np.ndarray:
+    """(..., 6, 6) node tables -> (..., 20): the PAIR x PAIR block (16, row-major) then the AXIAL x AXIAL block.
+
+    Raises KernelError if a table couples the two groups."""
+    p, a = np.array(PAIR), np.array(AXIAL)
+    rest = Mx.copy()
+    rest[..., p[:, None], p] = 0.0
+    rest[..., a[:, None], a] = 0.0
+    if np.any(rest != 0.0):
+        raise KernelError("a per-node 6x6 table couples (r, theta) with z; the kernels assume they decouple")
+    lead = Mx.shape[:-2]
+    return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)], axis=-1)
+
+
 def union_csr(A, C, S):
     """(indptr, indices, a, c, s): A, C, S on their union sparsity pattern (int32 indices)."""
     n = A.shape[0]
@@ -237,11 +300,15 @@ class StepTables:
         return self.load_table.shape[2]
 
     def bytes_per_step(self) -> int:
-        """Fewest bytes one step must move: CSR once, state uh and v read and written once, mass, classes."""
-        n = 3 * self.n_nodes
-        csr = self.indices.nbytes + self.indptr.nbytes + 3 * self.a.nbytes
-        state = 4 * n * self.nh * 2 * 8
-        return int(csr + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
+        """Fewest bytes one step must move: the structural non-zeros of A, C, S once in node blocks
+        (``node_blocks``: 12 float64 and one int32 column a block, int32 block pointers), the state uh and v
+        read and written once, node masses, class and load indices."""
+        N = self.n_nodes
+        rows = np.repeat(np.arange(3 * N, dtype=np.int64), np.diff(self.indptr)) // 3
+        n_blocks = len(np.unique(rows * N + self.indices // 3))
+        blocks = n_blocks * (4 + 8 * len(BLOCK_ENTRIES)) + 4 * (N + 1)
+        state = 4 * 3 * N * self.nh * 2 * 8
+        return int(blocks + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
 
 
 def step_tables(inp: KernelInputs, harmonics, omega: float, frame: str, dt: float, alpha: float, beta: float):

@@ -1,12 +1,14 @@
 """Warp backend (devices 'cpu' and 'cuda'): one kernel thread per (node, harmonic), float64.
 
-The union CSR of A, C, S is regrouped into 3x3 node blocks (``node_blocks``: ~11 blocks a node on the default
-wheelset, each [A | C | S] in 27 consecutive values). A thread walks its node's blocks once (``node_force``: the
-(A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows), adds the lumped per-node terms, and
-applies the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R,
-u_{n+3/2} = u_{n+1/2} + dt v'. Threads of one node are consecutive harmonics, so their block loads are one
-broadcast each, their state loads x[j, k] are contiguous, and the per-harmonic 6x6 tables are stored harmonic
-fastest (``harmonic_minor``) for the same reason.
+A, C, S are held as 3x3 node blocks of their 12 structural non-zeros (``operators.node_blocks``: ~11 blocks a
+node on the default wheelset, 12 consecutive values each), with the nodes renumbered by reverse Cuthill-McKee
+(``operators.node_order``) so that a thread block's neighbours are close in memory. A thread walks its node's
+blocks once (``node_force``: the (A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows), adds
+the lumped per-node terms, and applies the implicit-midpoint kick and the drift (``operators``):
+v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are stored as their (r, theta) 4x4
+and z 2x2 parts (``operators.split6``, 20 values). Threads of one node are consecutive harmonics, so their block
+loads are one broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so
+the threads of a node read consecutive addresses.
 The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA a block
 of steps is captured once into a graph (wp.ScopedCapture) and replayed; on the CPU one launch of a serial
 kernel runs the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a
@@ -18,90 +20,93 @@ import numpy as np
 import warp as wp
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import StepTables
+from .operators import KernelError, StepTables, node_blocks, node_order, split6
 
 wp.config.quiet = True
 wp.set_module_options({"enable_backward": False})
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
-vec3d = wp.vec3d
 WLIMIT = wp.constant(wp.float64(LIMIT))
 
 
-def node_blocks(tab: StepTables):
-    """(bptr, bcol, bval): the union CSR of A, C, S regrouped into 3x3 node blocks (block-CSR over nodes).
-
-    bval holds per block [A (9) | C (9) | S (9)], each row-major; entries outside the union pattern are 0."""
-    N = tab.n_nodes
-    rows = np.repeat(np.arange(3 * N, dtype=np.int64), np.diff(tab.indptr))
-    cols = tab.indices.astype(np.int64)
-    keys, block = np.unique((rows // 3) * N + cols // 3, return_inverse=True)
-    bptr = np.searchsorted(keys // N, np.arange(N + 1)).astype(np.int32)
-    bval = np.zeros((len(keys), 3, 9))
-    loc = 3 * (rows % 3) + cols % 3
-    for m, vals in enumerate((tab.a, tab.c, tab.s)):
-        bval[block, m, loc] = vals
-    return bptr, (keys % N).astype(np.int32), bval.ravel()
-
-
 def harmonic_minor(M: np.ndarray) -> np.ndarray:
-    """(ncls, nh, 6, 6) per-class, per-harmonic 6x6 tables -> flat (ncls, 36, nh): the harmonic index fastest, so
-    the threads of a node (consecutive harmonics) read consecutive addresses."""
-    return np.ascontiguousarray(M.reshape(M.shape[0], M.shape[1], 36).transpose(0, 2, 1)).ravel()
+    """(ncls, nh, q) per-class, per-harmonic tables -> flat (ncls, q, nh): the harmonic index fastest, so the
+    threads of a node (consecutive harmonics) read consecutive addresses."""
+    return np.ascontiguousarray(M.transpose(0, 2, 1)).ravel()
 
 
 @wp.func
-def block_row(bval: wp.array(dtype=wp.float64), q: int, h: wp.float64, xc: vec3d, xs: vec3d):
-    """Row (offset q in a block) of (A + h^2 C, h S) on a neighbour's cos/sin 3-vectors: the K_h pair terms."""
-    d = vec3d(bval[q], bval[q + 1], bval[q + 2]) + (h * h) * vec3d(bval[q + 9], bval[q + 10], bval[q + 11])
-    e = h * vec3d(bval[q + 18], bval[q + 19], bval[q + 20])
-    return wp.vec2d(wp.dot(d, xc) + wp.dot(e, xs), wp.dot(d, xs) - wp.dot(e, xc))
+def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: wp.array(dtype=wp.int32),
+                bval: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.float64)):
+    """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
+    S rt tr tz zt) on its neighbour's cos/sin 3-vectors, harmonic k."""
+    o = 6 * nh * bcol[b] + k
+    q = 12 * b
+    xrc = x[o]
+    xrs = x[o + nh]
+    xtc = x[o + 2 * nh]
+    xts = x[o + 3 * nh]
+    xzc = x[o + 4 * nh]
+    xzs = x[o + 5 * nh]
+    drr = bval[q] + h2 * bval[q + 5]
+    arz = bval[q + 1]
+    azr = bval[q + 2]
+    dzz = bval[q + 3] + h2 * bval[q + 7]
+    dtt = bval[q + 4] + h2 * bval[q + 6]
+    srt = h * bval[q + 8]
+    str_ = h * bval[q + 9]
+    stz = h * bval[q + 10]
+    szt = h * bval[q + 11]
+    return vec6d(drr * xrc + arz * xzc + srt * xts, dtt * xtc + str_ * xrs + stz * xzs,
+                 azr * xrc + dzz * xzc + szt * xts, drr * xrs + arz * xzs - srt * xtc,
+                 dtt * xts - str_ * xrc - stz * xzc, azr * xrs + dzz * xzs - szt * xtc)
 
 
 @wp.func
-def node_force(i: int, k: int, h: wp.float64, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32),
-               bval: wp.array(dtype=wp.float64), x: wp.array3d(dtype=wp.float64)):
-    """K_h [P~; P-] on node i's 6-vector [r~, theta~, z~, r-, theta-, z-] for harmonic k: one pass of its blocks."""
-    f0 = wp.vec2d()
-    f1 = wp.vec2d()
-    f2 = wp.vec2d()
-    for b in range(bptr[i], bptr[i + 1]):
-        j = 3 * bcol[b]
-        xc = vec3d(x[j, k, 0], x[j + 1, k, 0], x[j + 2, k, 0])
-        xs = vec3d(x[j, k, 1], x[j + 1, k, 1], x[j + 2, k, 1])
-        q = 27 * b
-        f0 = f0 + block_row(bval, q, h, xc, xs)
-        f1 = f1 + block_row(bval, q + 3, h, xc, xs)
-        f2 = f2 + block_row(bval, q + 6, h, xc, xs)
-    return vec6d(f0[0], f1[0], f2[0], f0[1], f1[1], f2[1])
+def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: wp.array(dtype=wp.int32),
+               bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.float64)):
+    """K_h [P~; P-] on node i's 6-vector [r~, theta~, z~, r-, theta-, z-] for harmonic k: one pass of its blocks,
+    four at a time so that their loads are in flight together (the chain of dependent loads is what limits)."""
+    h2 = h * h
+    f = vec6d()
+    b = int(bptr[i])
+    e = int(bptr[i + 1])
+    while b + 3 < e:
+        f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x)) + (
+            block_force(b + 2, k, nh, h, h2, bcol, bval, x) + block_force(b + 3, k, nh, h, h2, bcol, bval, x))
+        b = b + 4
+    while b < e:
+        f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
+        b = b + 1
+    return f
 
 
 @wp.func
-def node6(x: wp.array3d(dtype=wp.float64), i: int, k: int):
-    return vec6d(x[3 * i, k, 0], x[3 * i + 1, k, 0], x[3 * i + 2, k, 0], x[3 * i, k, 1], x[3 * i + 1, k, 1],
-                 x[3 * i + 2, k, 1])
+def node6(x: wp.array(dtype=wp.float64), o: int, nh: int):
+    """Node 6-vector [r~, theta~, z~, r-, theta-, z-] at flat offset o = 6 nh i + k of the (dof, cos/sin, h) state."""
+    return vec6d(x[o], x[o + 2 * nh], x[o + 4 * nh], x[o + nh], x[o + 3 * nh], x[o + 5 * nh])
 
 
 @wp.func
-def store6(x: wp.array3d(dtype=wp.float64), i: int, k: int, y: vec6d):
-    x[3 * i, k, 0] = y[0]
-    x[3 * i + 1, k, 0] = y[1]
-    x[3 * i + 2, k, 0] = y[2]
-    x[3 * i, k, 1] = y[3]
-    x[3 * i + 1, k, 1] = y[4]
-    x[3 * i + 2, k, 1] = y[5]
+def store6(x: wp.array(dtype=wp.float64), o: int, nh: int, y: vec6d):
+    x[o] = y[0]
+    x[o + 2 * nh] = y[1]
+    x[o + 4 * nh] = y[2]
+    x[o + nh] = y[3]
+    x[o + 3 * nh] = y[4]
+    x[o + 5 * nh] = y[5]
 
 
 @wp.func
-def row6(M: wp.array(dtype=wp.float64), base: int, st: int, y: vec6d):
-    return (M[base] * y[0] + M[base + st] * y[1] + M[base + 2 * st] * y[2] + M[base + 3 * st] * y[3]
-            + M[base + 4 * st] * y[4] + M[base + 5 * st] * y[5])
+def row4(M: wp.array(dtype=wp.float64), b: int, st: int, y: vec6d):
+    return M[b] * y[0] + M[b + st] * y[1] + M[b + 2 * st] * y[3] + M[b + 3 * st] * y[4]
 
 
 @wp.func
-def matvec6(M: wp.array(dtype=wp.float64), base: int, st: int, y: vec6d):
-    """(6x6 matrix of M, element (r, c) at base + (6 r + c) st) @ y, element by element."""
-    return vec6d(row6(M, base, st, y), row6(M, base + 6 * st, st, y), row6(M, base + 12 * st, st, y),
-                 row6(M, base + 18 * st, st, y), row6(M, base + 24 * st, st, y), row6(M, base + 30 * st, st, y))
+def apply20(M: wp.array(dtype=wp.float64), b: int, st: int, y: vec6d):
+    """A split 6x6 table (``operators.split6``; value q at b + q st) times y: the (r, theta) 4x4 and the z 2x2."""
+    a = b + 16 * st
+    return vec6d(row4(M, b, st, y), row4(M, b + 4 * st, st, y), M[a] * y[2] + M[a + st] * y[5],
+                 row4(M, b + 8 * st, st, y), row4(M, b + 12 * st, st, y), M[a + 2 * st] * y[2] + M[a + 3 * st] * y[5])
 
 
 @wp.func
@@ -114,35 +119,29 @@ def bad6(y: vec6d):
 
 
 @wp.func
-def node_step(i: int, k: int, j: int,
-              bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
-              uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
-              uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
-              mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-              Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
-              hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
-              load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
-              taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
-              omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int,
-              flag: wp.array(dtype=wp.int32)):
+def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
+              uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
+              hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
+              omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+    """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
     h = hval[k]
-    nh = hval.shape[0]
-    u6 = node6(uh_in, i, k)
-    v6 = node6(v_in, i, k)
+    o = 6 * nh * i + k
+    u6 = node6(uh_in, o, nh)
+    v6 = node6(v_in, o, nh)
     m = mass[i]
-    r6 = -node_force(i, k, h, bptr, bcol, bval, uh_in) - m * matvec6(D6, k, nh, u6)
+    r6 = -node_force(i, k, nh, h, bptr, bcol, bval, uh_in) - m * apply20(D6, k, nh, u6)
     if beta > wp.float64(0.0):
-        r6 = r6 - beta * node_force(i, k, h, bptr, bcol, bval, v_in)
+        r6 = r6 - beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
     li = load_index[i]
     if li >= 0:
         fr = wp.float64(0.0)
         ft = wp.float64(0.0)
         fz = wp.float64(0.0)
         for q in range(nq):
-            fq = forces[j, q]
-            fr = fr + load_table[li, 0, q] * fq
-            ft = ft + load_table[li, 1, q] * fq
-            fz = fz + load_table[li, 2, q] * fq
+            fq = forces[j * nq + q]
+            fr = fr + load_table[3 * nq * li + q] * fq
+            ft = ft + load_table[3 * nq * li + nq + q] * fq
+            fz = fz + load_table[3 * nq * li + 2 * nq + q] * fq
         fac_c = wp.float64(1.0)
         fac_s = wp.float64(0.0)
         if h == wp.float64(0.0):
@@ -154,99 +153,98 @@ def node_step(i: int, k: int, j: int,
         r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
     if h == wp.float64(0.0):
         r6 = r6 + vec6d(fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    base = 36 * nh * cls[i, k] + k
-    vn = matvec6(Av, base, nh, v6) + (dt / m) * matvec6(Af, base, nh, r6)
+    base = 20 * nh * cls[nh * i + k] + k
+    vn = apply20(Av, base, nh, v6) + (dt / m) * apply20(Af, base, nh, r6)
     un = u6 + dt * vn
-    store6(v_out, i, k, vn)
-    store6(uh_out, i, k, un)
+    store6(v_out, o, nh, vn)
+    store6(uh_out, o, nh, un)
     if bad6(vn) + bad6(un) > 0:
         flag[0] = 1
 
 
 @wp.kernel
-def step_kernel(j: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32),
-                bval: wp.array(dtype=wp.float64),
-                uh_in: wp.array3d(dtype=wp.float64), v_in: wp.array3d(dtype=wp.float64),
-                uh_out: wp.array3d(dtype=wp.float64), v_out: wp.array3d(dtype=wp.float64),
-                mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-                Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
-                hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
-                load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
-                taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
-                omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int,
-                flag: wp.array(dtype=wp.int32)):
+def step_kernel(j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64),
+                mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64),
+                forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64, beta: wp.float64,
+                lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+    """CUDA: step j of a block for every (node, harmonic) thread."""
     i, k = wp.tid()
-    node_step(i, k, j, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
+    node_step(i, k, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
               load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 @wp.kernel
-def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: wp.array(dtype=wp.int32),
-                 bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
-                 uh_a: wp.array3d(dtype=wp.float64), v_a: wp.array3d(dtype=wp.float64),
-                 uh_b: wp.array3d(dtype=wp.float64), v_b: wp.array3d(dtype=wp.float64),
-                 mass: wp.array(dtype=wp.float64), cls: wp.array2d(dtype=wp.int32),
-                 Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
-                 hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
-                 load_table: wp.array3d(dtype=wp.float64), forces: wp.array2d(dtype=wp.float64),
-                 taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
-                 omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int,
-                 flag: wp.array(dtype=wp.int32)):
+def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_a: wp.array(dtype=wp.float64), v_a: wp.array(dtype=wp.float64),
+                 uh_b: wp.array(dtype=wp.float64), v_b: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
+                 load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64,
+                 beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
     """CPU: a whole block of steps in one launch (serial loops; even steps a -> b, odd b -> a)."""
     for s in range(nsteps):
         for i in range(n_nodes):
             for k in range(nh):
                 if s % 2 == 0:
-                    node_step(i, k, s, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
                 else:
-                    node_step(i, k, s, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 class WarpBackend:
+    threads = 256  # CUDA threads per block of the step kernel
+
     def __init__(self, tab: StepTables, device: str):
         wp.init()
         if device == "cuda" and not wp.is_cuda_available():
-            from .operators import KernelError
-
             raise KernelError("device: 'cuda' asked for but Warp finds no CUDA device")
         self.device = wp.get_device("cuda:0" if device == "cuda" else "cpu")
         self.tab = tab
         d = self.device
-        n, nh = 3 * tab.n_nodes, tab.nh
+        N, nh = tab.n_nodes, tab.nh
         self.nq = 2 * tab.n_contacts
+        self.order = node_order(tab)  # internal node -> model node
 
         def arr(x, dtype=wp.float64):
             return wp.array(np.ascontiguousarray(x), dtype=dtype, device=d)
 
-        bptr, bcol, bval = node_blocks(tab)
+        bptr, bcol, bval = node_blocks(tab, self.order)
+        o = self.order
         self.const = dict(
-            bptr=arr(bptr, wp.int32), bcol=arr(bcol, wp.int32), bval=arr(bval), mass=arr(tab.mass),
-            cls=arr(tab.cls, wp.int32), Av=arr(harmonic_minor(tab.Av)), Af=arr(harmonic_minor(tab.Af)),
-            D6=arr(harmonic_minor(tab.D6[None])), hval=arr(tab.harmonics),
-            load_index=arr(tab.load_index, wp.int32),
-            load_table=arr(tab.load_table.reshape(len(tab.load_table), 3, self.nq)
-                           if len(tab.load_table) else np.zeros((1, 3, self.nq))),
+            bptr=arr(bptr, wp.int32), bcol=arr(bcol, wp.int32), bval=arr(bval.ravel()), mass=arr(tab.mass[o]),
+            cls=arr(tab.cls[o].ravel(), wp.int32), Av=arr(harmonic_minor(split6(tab.Av))),
+            Af=arr(harmonic_minor(split6(tab.Af))), D6=arr(harmonic_minor(split6(tab.D6[None]))),
+            hval=arr(tab.harmonics), load_index=arr(tab.load_index[o], wp.int32),
+            load_table=arr(tab.load_table.ravel() if len(tab.load_table) else np.zeros(3 * self.nq)),
         )
-        self.fc0 = arr(tab.fc0)
-        self.bufs = [[wp.zeros((n, nh, 2), dtype=wp.float64, device=d) for _ in range(2)] for _ in range(2)]
-        self.snap = [wp.zeros((n, nh, 2), dtype=wp.float64, device=d) for _ in range(2)]
-        self.forces = wp.zeros((BLOCK, self.nq), dtype=wp.float64, device=d)
+        self.fc0 = arr(tab.fc0.reshape(N, 3)[o].ravel())
+        shape = 6 * N * nh  # (dof, cos/sin, harmonic), flat
+        self.bufs = [[wp.zeros(shape, dtype=wp.float64, device=d) for _ in range(2)] for _ in range(2)]
+        self.snap = [wp.zeros(shape, dtype=wp.float64, device=d) for _ in range(2)]
+        self.forces = wp.zeros(BLOCK * self.nq, dtype=wp.float64, device=d)
         self.taus = wp.zeros(BLOCK, dtype=wp.float64, device=d)
         self.flag = wp.zeros(1, dtype=wp.int32, device=d)
         self.cur = 0
         self.graph = None
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
-    # state: bufs[cur] = (uh, v)
+    # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order; set/get take (3N, nh, 2) model order
+    def _inside(self, X):
+        N, nh = self.tab.n_nodes, self.tab.nh
+        return np.ascontiguousarray(X.reshape(N, 3, nh, 2)[self.order].transpose(0, 1, 3, 2)).ravel()
+
+    def _outside(self, Y):
+        N, nh = self.tab.n_nodes, self.tab.nh
+        out = np.empty((N, 3, nh, 2))
+        out[self.order] = Y.reshape(N, 3, 2, nh).transpose(0, 1, 3, 2)
+        return out.reshape(3 * N, nh, 2)
+
     def set(self, uh, v):
-        self.bufs[self.cur][0].assign(uh)
-        self.bufs[self.cur][1].assign(v)
+        self.bufs[self.cur][0].assign(self._inside(uh))
+        self.bufs[self.cur][1].assign(self._inside(v))
 
     def get(self):
         b = self.bufs[self.cur]
-        return b[0].numpy().copy(), b[1].numpy().copy()
+        return self._outside(b[0].numpy()), self._outside(b[1].numpy())
 
     def snapshot(self):
         wp.copy(self.snap[0], self.bufs[self.cur][0])
@@ -263,19 +261,19 @@ class WarpBackend:
 
     def _step_inputs(self, j, src, dst):
         c = self.const
-        return [j, c["bptr"], c["bcol"], c["bval"], src[0], src[1], dst[0], dst[1], c["mass"],
+        return [j, self.tab.nh, c["bptr"], c["bcol"], c["bval"], src[0], src[1], dst[0], dst[1], c["mass"],
                 c["cls"], c["Av"], c["Af"], c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces,
                 self.taus, self.fc0, *self.scalars, self.flag]
 
     def _launch(self, j):
         src, dst = self.bufs[self.cur], self.bufs[1 - self.cur]
         wp.launch(step_kernel, dim=(self.tab.n_nodes, self.tab.nh), inputs=self._step_inputs(j, src, dst),
-                  device=self.device)
+                  device=self.device, block_dim=self.threads)
         self.cur = 1 - self.cur
 
     def advance(self, forces, taus):
         m, f, t = padded_block(forces, taus, self.nq)
-        self.forces.assign(f)
+        self.forces.assign(f.ravel())
         self.taus.assign(t)
         if self.device.is_cpu:
             self._advance_cpu(m)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -179,19 +180,45 @@ def test_backends_agree_on_the_cpu():
         assert err <= 1e-9, (key, err)
 
 
-@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
-def test_warp_node_blocks_hold_the_csr(vmodel, omega):
-    """The Warp backend's 3x3 node blocks of A, C, S equal the union CSR entry for entry (zero elsewhere)."""
-    from flexwheel.kernels.warp_backend import node_blocks
+def test_node_blocks_hold_the_csr(vmodel, omega):
+    """The 12-entry node blocks (renumbered by node_order) hold A, C, S entry for entry; an entry outside
+    BLOCK_ENTRIES is refused."""
+    from flexwheel.kernels.operators import BLOCK_ENTRIES, node_blocks, node_order
 
     tab = make_integrator(vmodel, omega, H)._tab
-    bptr, bcol, bval = node_blocks(tab)
+    order = node_order(tab)
+    assert sorted(order) == list(range(tab.n_nodes))
+    bptr, bcol, bval = node_blocks(tab, order)
     n = 3 * tab.n_nodes
-    blocks = bval.reshape(-1, 3, 3, 3)  # block, [A, C, S], row, column
+    perm = (3 * order[:, None] + np.arange(3)).ravel()  # internal dof -> model dof
+    blocks = np.zeros((len(bcol), 3, 3, 3))
+    for q, (m, a, b) in enumerate(BLOCK_ENTRIES):
+        blocks[:, m, a, b] = bval[:, q]
     for m, vals in enumerate((tab.a, tab.c, tab.s)):
-        ref = sp.csr_array((vals, tab.indices, tab.indptr), shape=(n, n))
+        ref = sp.csr_array((vals, tab.indices, tab.indptr), shape=(n, n))[perm][:, perm]
         got = sp.bsr_array((blocks[:, m], bcol, bptr), shape=(n, n))
         assert abs(got - ref).max() == 0.0
+    bad = tab.c.copy()
+    bad[np.flatnonzero(tab.indices % 3 != np.repeat(np.arange(n), np.diff(tab.indptr)) % 3)[0]] = 1.0
+    with pytest.raises(KernelError, match=r"C\["):
+        node_blocks(replace(tab, c=bad))
+
+
+def test_split6_holds_the_node_tables(vmodel, omega):
+    """The (r, theta) 4x4 + z 2x2 split of the kick and displacement tables loses nothing; coupling is refused."""
+    from flexwheel.kernels.operators import AXIAL, PAIR, split6
+
+    for frame in ("lagrangian", "eulerian"):
+        tab = make_integrator(vmodel, omega, H, frame=frame)._tab
+        for M in (tab.Av, tab.Af, tab.D6):
+            s = split6(M)
+            back = np.zeros_like(M)
+            p, a = np.array(PAIR), np.array(AXIAL)
+            back[..., p[:, None], p] = s[..., :16].reshape(*M.shape[:-2], 4, 4)
+            back[..., a[:, None], a] = s[..., 16:].reshape(*M.shape[:-2], 2, 2)
+            assert np.array_equal(back, M)
+    with pytest.raises(KernelError, match="couples"):
+        split6(np.ones((6, 6)))
 
 
 @pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
