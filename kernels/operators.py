@@ -173,6 +173,53 @@ def split6(Mx: np.ndarray) -> np.ndarray:
     return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)], axis=-1)
 
 
+@dataclass
+class NodeTables:
+    """The node-block kernels' inputs (Warp, Taichi): nodes renumbered by ``node_order``, A, C, S as
+    ``node_blocks``, per-node tables split (``split6``) and stored harmonic fastest, the state as
+    (dof, cos/sin, harmonic). ``inside``/``outside`` convert a (3N, nh, 2) model-order state."""
+
+    order: np.ndarray  # (N,) internal node -> model node
+    bptr: np.ndarray  # (N+1,) int32
+    bcol: np.ndarray  # (n_blocks,) int32
+    bval: np.ndarray  # (n_blocks, 12)
+    mass: np.ndarray  # (N,)
+    cls: np.ndarray  # (N, nh) int32
+    Av: np.ndarray  # (ncls, 20, nh)
+    Af: np.ndarray  # (ncls, 20, nh)
+    D6: np.ndarray  # (1, 20, nh)
+    load_index: np.ndarray  # (N,) int32
+    load_table: np.ndarray  # (max(nl, 1), 3, nq): unit-load table of each loaded node, nq = 2 n_contacts
+    fc0: np.ndarray  # (3N,)
+
+    @classmethod
+    def of(cls, tab: "StepTables") -> "NodeTables":
+        o = node_order(tab)
+        bptr, bcol, bval = node_blocks(tab, o)
+        nq = 2 * tab.n_contacts
+        lt = tab.load_table.reshape(len(tab.load_table), 3, nq) if len(tab.load_table) else np.zeros((1, 3, nq))
+
+        def hm(M):  # (ncls, nh, 6, 6) -> (ncls, 20, nh)
+            return np.ascontiguousarray(split6(M).transpose(0, 2, 1))
+
+        return cls(o, bptr, bcol, bval, tab.mass[o], np.ascontiguousarray(tab.cls[o], dtype=np.int32), hm(tab.Av),
+                   hm(tab.Af), hm(tab.D6[None]), np.ascontiguousarray(tab.load_index[o]), lt,
+                   tab.fc0.reshape(-1, 3)[o].ravel())
+
+    def inside(self, X: np.ndarray) -> np.ndarray:
+        """(3N, nh, 2) model order -> (3N, 2, nh) internal order."""
+        N, nh = len(self.order), X.shape[1]
+        return np.ascontiguousarray(X.reshape(N, 3, nh, 2)[self.order].transpose(0, 1, 3, 2)).reshape(3 * N, 2, nh)
+
+    def outside(self, Y: np.ndarray) -> np.ndarray:
+        """(3N, 2, nh) internal order (or flat) -> (3N, nh, 2) model order."""
+        N = len(self.order)
+        Y = Y.reshape(N, 3, 2, -1)
+        out = np.empty((N, 3, Y.shape[3], 2))
+        out[self.order] = Y.transpose(0, 1, 3, 2)
+        return out.reshape(3 * N, -1, 2)
+
+
 def union_csr(A, C, S):
     """(indptr, indices, a, c, s): A, C, S on their union sparsity pattern (int32 indices)."""
     n = A.shape[0]

@@ -1,4 +1,5 @@
-"""Taichi backend (arch cpu and cuda), float64: the same per-(node, harmonic) step as the Warp backend.
+"""Taichi backend (arch cpu and cuda), float64: the same per-(node, harmonic) step as the Warp backend, on the
+same inputs (``operators.NodeTables``: node blocks, RCM node order, split 6x6 tables, state (dof, cos/sin, h)).
 
 One kernel launch runs UNROLL steps: its body is UNROLL top-level parallel loops over (node, harmonic)
 (unrolled with ti.static), which Taichi runs one after the other with a device-wide barrier between them,
@@ -17,7 +18,7 @@ import numpy as np
 import taichi as ti
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import StepTables
+from .operators import NodeTables, StepTables
 
 UNROLL = 4
 _ARCH = {"value": None}
@@ -25,7 +26,6 @@ f64 = ti.f64
 nd1 = ti.types.ndarray(dtype=f64, ndim=1)
 nd2 = ti.types.ndarray(dtype=f64, ndim=2)
 nd3 = ti.types.ndarray(dtype=f64, ndim=3)
-nd4 = ti.types.ndarray(dtype=f64, ndim=4)
 ni1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 ni2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
 
@@ -38,48 +38,50 @@ def _init(device: str) -> None:
 
 
 @ti.func
-def row_force(row, k, h, indptr: ti.template(), indices: ti.template(), va: ti.template(), vc: ti.template(), vs: ti.template(), x: ti.template()):
-    kc = ti.cast(0.0, f64)
-    ks = ti.cast(0.0, f64)
-    for nz in range(indptr[row], indptr[row + 1]):
-        j = indices[nz]
-        d = va[nz] + h * h * vc[nz]
-        hs = h * vs[nz]
-        xc = x[j, k, 0]
-        xs = x[j, k, 1]
-        kc += d * xc + hs * xs
-        ks += d * xs - hs * xc
-    return ti.Vector([kc, ks], dt=f64)
+def node_force(i, k, h, bptr: ti.template(), bcol: ti.template(), bval: ti.template(), x: ti.template()):
+    """K_h [P~; P-] on node i's [r~, theta~, z~, r-, theta-, z-], harmonic k, from its node blocks (values
+    ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz, S rt tr tz zt)."""
+    f = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=f64)
+    h2 = h * h
+    for b in range(bptr[i], bptr[i + 1]):
+        j = 3 * bcol[b]
+        xrc, xtc, xzc = x[j, 0, k], x[j + 1, 0, k], x[j + 2, 0, k]
+        xrs, xts, xzs = x[j, 1, k], x[j + 1, 1, k], x[j + 2, 1, k]
+        drr = bval[b, 0] + h2 * bval[b, 5]
+        dzz = bval[b, 3] + h2 * bval[b, 7]
+        dtt = bval[b, 4] + h2 * bval[b, 6]
+        arz, azr = bval[b, 1], bval[b, 2]
+        srt, s_tr, stz, szt = h * bval[b, 8], h * bval[b, 9], h * bval[b, 10], h * bval[b, 11]
+        f += ti.Vector([drr * xrc + arz * xzc + srt * xts, dtt * xtc + s_tr * xrs + stz * xzs,
+                        azr * xrc + dzz * xzc + szt * xts, drr * xrs + arz * xzs - srt * xtc,
+                        dtt * xts - s_tr * xrc - stz * xzc, azr * xrs + dzz * xzs - szt * xtc], dt=f64)
+    return f
 
 
 @ti.func
-def matvec6(Mx: ti.template(), c, k, y):
-    out = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=f64)
-    for a in ti.static(range(6)):
+def apply20(Mx: ti.template(), c, k, y):
+    """A split 6x6 table (``operators.split6``: the (r, theta) 4x4 on (0, 1, 3, 4), the z 2x2 on (2, 5)) times y."""
+    p = ti.Vector([y[0], y[1], y[3], y[4]], dt=f64)
+    q = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=f64)
+    for a in ti.static(range(4)):
         acc = ti.cast(0.0, f64)
-        for b in ti.static(range(6)):
-            acc += Mx[c, k, a, b] * y[b]
-        out[a] = acc
-    return out
+        for b in ti.static(range(4)):
+            acc += Mx[c, 4 * a + b, k] * p[b]
+        q[a] = acc
+    z0 = Mx[c, 16, k] * y[2] + Mx[c, 17, k] * y[5]
+    z1 = Mx[c, 18, k] * y[2] + Mx[c, 19, k] * y[5]
+    return ti.Vector([q[0], q[1], z0, q[2], q[3], z1], dt=f64)
 
 
 @ti.func
-def node_step(i, k, j, indptr: ti.template(), indices: ti.template(), va: ti.template(), vc: ti.template(), vs: ti.template(), uh_in: ti.template(), v_in: ti.template(), uh_out: ti.template(), v_out: ti.template(), mass: ti.template(), cls: ti.template(), Av: ti.template(), Af: ti.template(), D6: ti.template(), hval: ti.template(), load_index: ti.template(), load_table: ti.template(), forces: ti.template(), taus: ti.template(), fc0: ti.template(), omega, dt, beta, lagrangian, nq, flag: ti.template()):
+def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.template(), uh_in: ti.template(), v_in: ti.template(), uh_out: ti.template(), v_out: ti.template(), mass: ti.template(), cls: ti.template(), Av: ti.template(), Af: ti.template(), D6: ti.template(), hval: ti.template(), load_index: ti.template(), load_table: ti.template(), forces: ti.template(), taus: ti.template(), fc0: ti.template(), omega, dt, beta, lagrangian, nq, flag: ti.template()):
     h = hval[k]
-    e = [row_force(3 * i + q, k, h, indptr, indices, va, vc, vs, uh_in) for q in ti.static(range(3))]
-    u6 = ti.Vector([uh_in[3 * i + (q % 3), k, q // 3] for q in ti.static(range(6))], dt=f64)
-    v6 = ti.Vector([v_in[3 * i + (q % 3), k, q // 3] for q in ti.static(range(6))], dt=f64)
+    u6 = ti.Vector([uh_in[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
+    v6 = ti.Vector([v_in[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
     m = mass[i]
-    d6u = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=f64)
-    for a in ti.static(range(6)):
-        acc = ti.cast(0.0, f64)
-        for b in ti.static(range(6)):
-            acc += D6[k, a, b] * u6[b]
-        d6u[a] = acc
-    r6 = -ti.Vector([e[q % 3][q // 3] for q in ti.static(range(6))], dt=f64) - m * d6u
+    r6 = -node_force(i, k, h, bptr, bcol, bval, uh_in) - m * apply20(D6, 0, k, u6)
     if beta > 0.0:
-        g = [row_force(3 * i + q, k, h, indptr, indices, va, vc, vs, v_in) for q in ti.static(range(3))]
-        r6 -= beta * ti.Vector([g[q % 3][q // 3] for q in ti.static(range(6))], dt=f64)
+        r6 -= beta * node_force(i, k, h, bptr, bcol, bval, v_in)
     li = load_index[i]
     if li >= 0:
         fr = ti.cast(0.0, f64)
@@ -102,12 +104,12 @@ def node_step(i, k, j, indptr: ti.template(), indices: ti.template(), va: ti.tem
     if h == 0.0:
         r6 += ti.Vector([fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], 0.0, 0.0, 0.0], dt=f64)
     c = cls[i, k]
-    vn = matvec6(Av, c, k, v6) + (dt / m) * matvec6(Af, c, k, r6)
+    vn = apply20(Av, c, k, v6) + (dt / m) * apply20(Af, c, k, r6)
     un = u6 + dt * vn
     bad = 0
     for q in ti.static(range(6)):
-        v_out[3 * i + (q % 3), k, q // 3] = vn[q]
-        uh_out[3 * i + (q % 3), k, q // 3] = un[q]
+        v_out[3 * i + (q % 3), q // 3, k] = vn[q]
+        uh_out[3 * i + (q % 3), q // 3, k] = un[q]
         if not (ti.abs(vn[q]) < LIMIT and ti.abs(un[q]) < LIMIT):
             bad = 1
     if bad:
@@ -116,17 +118,17 @@ def node_step(i, k, j, indptr: ti.template(), indices: ti.template(), va: ti.tem
 
 def _make_kernel(unroll: int):
     @ti.kernel
-    def run(j0: ti.i32, n_nodes: ti.i32, nh: ti.i32, indptr: ni1, indices: ni1, va: nd1, vc: nd1, vs: nd1,
-            uh_a: nd3, v_a: nd3, uh_b: nd3, v_b: nd3, mass: nd1, cls: ni2, Av: nd4, Af: nd4, D6: nd3, hval: nd1,
+    def run(j0: ti.i32, n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2,
+            uh_a: nd3, v_a: nd3, uh_b: nd3, v_b: nd3, mass: nd1, cls: ni2, Av: nd3, Af: nd3, D6: nd3, hval: nd1,
             load_index: ni1, load_table: nd3, forces: nd2, taus: nd1, fc0: nd1, omega: f64, dt: f64, beta: f64,
             lagrangian: ti.i32, nq: ti.i32, flag: ni1):
         for s in ti.static(range(unroll)):
             for i, k in ti.ndrange(n_nodes, nh):  # one top-level parallel loop per step
                 if ti.static(s % 2 == 0):
-                    node_step(i, k, j0 + s, indptr, indices, va, vc, vs, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
+                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
                 else:
-                    node_step(i, k, j0 + s, indptr, indices, va, vc, vs, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
+                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
     return run
@@ -154,13 +156,13 @@ class TaichiBackend:
             a.from_numpy(x)
             return a
 
-        lt = tab.load_table.reshape(len(tab.load_table), 3, self.nq) if len(tab.load_table) else np.zeros((1, 3, self.nq))
-        self.const = [arr(tab.indptr, ti.i32), arr(tab.indices, ti.i32), arr(tab.a), arr(tab.c), arr(tab.s)]
-        self.rest = [arr(tab.mass), arr(tab.cls, ti.i32), arr(tab.Av), arr(tab.Af), arr(tab.D6), arr(tab.harmonics),
-                     arr(tab.load_index, ti.i32), arr(lt)]
-        self.fc0 = arr(tab.fc0)
-        self.bufs = [[ti.ndarray(dtype=f64, shape=(n, nh, 2)) for _ in range(2)] for _ in range(2)]
-        self.snap = [ti.ndarray(dtype=f64, shape=(n, nh, 2)) for _ in range(2)]
+        self.nodes = nt = NodeTables.of(tab)
+        self.const = [arr(nt.bptr, ti.i32), arr(nt.bcol, ti.i32), arr(nt.bval)]
+        self.rest = [arr(nt.mass), arr(nt.cls, ti.i32), arr(nt.Av), arr(nt.Af), arr(nt.D6), arr(tab.harmonics),
+                     arr(nt.load_index, ti.i32), arr(nt.load_table)]
+        self.fc0 = arr(nt.fc0)
+        self.bufs = [[ti.ndarray(dtype=f64, shape=(n, 2, nh)) for _ in range(2)] for _ in range(2)]
+        self.snap = [ti.ndarray(dtype=f64, shape=(n, 2, nh)) for _ in range(2)]
         self.forces = ti.ndarray(dtype=f64, shape=(BLOCK, self.nq))
         self.taus = ti.ndarray(dtype=f64, shape=(BLOCK,))
         self.flag = ti.ndarray(dtype=ti.i32, shape=(1,))
@@ -168,12 +170,12 @@ class TaichiBackend:
         self.scalars = [float(tab.omega), float(tab.dt), float(tab.beta), int(tab.lagrangian), self.nq]
 
     def set(self, uh, v):
-        self.bufs[self.cur][0].from_numpy(np.ascontiguousarray(uh))
-        self.bufs[self.cur][1].from_numpy(np.ascontiguousarray(v))
+        self.bufs[self.cur][0].from_numpy(self.nodes.inside(uh))
+        self.bufs[self.cur][1].from_numpy(self.nodes.inside(v))
 
     def get(self):
         b = self.bufs[self.cur]
-        return b[0].to_numpy(), b[1].to_numpy()
+        return self.nodes.outside(b[0].to_numpy()), self.nodes.outside(b[1].to_numpy())
 
     def snapshot(self):
         for s, b in zip(self.snap, self.bufs[self.cur]):

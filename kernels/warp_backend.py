@@ -1,8 +1,8 @@
 """Warp backend (devices 'cpu' and 'cuda'): one kernel thread per (node, harmonic), float64.
 
-A, C, S are held as 3x3 node blocks of their 12 structural non-zeros (``operators.node_blocks``: ~11 blocks a
-node on the default wheelset, 12 consecutive values each), with the nodes renumbered by reverse Cuthill-McKee
-(``operators.node_order``) so that a thread block's neighbours are close in memory. A thread walks its node's
+Inputs are ``operators.NodeTables``: A, C, S as 3x3 node blocks of their 12 structural non-zeros (~11 blocks a
+node on the default wheelset, 12 consecutive values each), the nodes renumbered by reverse Cuthill-McKee so
+that a thread block's neighbours are close in memory, every array flat. A thread walks its node's
 blocks once (``node_force``: the (A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows), adds
 the lumped per-node terms, and applies the implicit-midpoint kick and the drift (``operators``):
 v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are stored as their (r, theta) 4x4
@@ -20,18 +20,12 @@ import numpy as np
 import warp as wp
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import KernelError, StepTables, node_blocks, node_order, split6
+from .operators import KernelError, NodeTables, StepTables
 
 wp.config.quiet = True
 wp.set_module_options({"enable_backward": False})
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
 WLIMIT = wp.constant(wp.float64(LIMIT))
-
-
-def harmonic_minor(M: np.ndarray) -> np.ndarray:
-    """(ncls, nh, q) per-class, per-harmonic tables -> flat (ncls, q, nh): the harmonic index fastest, so the
-    threads of a node (consecutive harmonics) read consecutive addresses."""
-    return np.ascontiguousarray(M.transpose(0, 2, 1)).ravel()
 
 
 @wp.func
@@ -202,21 +196,16 @@ class WarpBackend:
         d = self.device
         N, nh = tab.n_nodes, tab.nh
         self.nq = 2 * tab.n_contacts
-        self.order = node_order(tab)  # internal node -> model node
+        self.nodes = nt = NodeTables.of(tab)
 
         def arr(x, dtype=wp.float64):
-            return wp.array(np.ascontiguousarray(x), dtype=dtype, device=d)
+            return wp.array(np.ascontiguousarray(x).ravel(), dtype=dtype, device=d)
 
-        bptr, bcol, bval = node_blocks(tab, self.order)
-        o = self.order
         self.const = dict(
-            bptr=arr(bptr, wp.int32), bcol=arr(bcol, wp.int32), bval=arr(bval.ravel()), mass=arr(tab.mass[o]),
-            cls=arr(tab.cls[o].ravel(), wp.int32), Av=arr(harmonic_minor(split6(tab.Av))),
-            Af=arr(harmonic_minor(split6(tab.Af))), D6=arr(harmonic_minor(split6(tab.D6[None]))),
-            hval=arr(tab.harmonics), load_index=arr(tab.load_index[o], wp.int32),
-            load_table=arr(tab.load_table.ravel() if len(tab.load_table) else np.zeros(3 * self.nq)),
-        )
-        self.fc0 = arr(tab.fc0.reshape(N, 3)[o].ravel())
+            bptr=arr(nt.bptr, wp.int32), bcol=arr(nt.bcol, wp.int32), bval=arr(nt.bval), mass=arr(nt.mass),
+            cls=arr(nt.cls, wp.int32), Av=arr(nt.Av), Af=arr(nt.Af), D6=arr(nt.D6), hval=arr(tab.harmonics),
+            load_index=arr(nt.load_index, wp.int32), load_table=arr(nt.load_table))
+        self.fc0 = arr(nt.fc0)
         shape = 6 * N * nh  # (dof, cos/sin, harmonic), flat
         self.bufs = [[wp.zeros(shape, dtype=wp.float64, device=d) for _ in range(2)] for _ in range(2)]
         self.snap = [wp.zeros(shape, dtype=wp.float64, device=d) for _ in range(2)]
@@ -227,24 +216,14 @@ class WarpBackend:
         self.graph = None
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
-    # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order; set/get take (3N, nh, 2) model order
-    def _inside(self, X):
-        N, nh = self.tab.n_nodes, self.tab.nh
-        return np.ascontiguousarray(X.reshape(N, 3, nh, 2)[self.order].transpose(0, 1, 3, 2)).ravel()
-
-    def _outside(self, Y):
-        N, nh = self.tab.n_nodes, self.tab.nh
-        out = np.empty((N, 3, nh, 2))
-        out[self.order] = Y.reshape(N, 3, 2, nh).transpose(0, 1, 3, 2)
-        return out.reshape(3 * N, nh, 2)
-
+    # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order (``NodeTables``)
     def set(self, uh, v):
-        self.bufs[self.cur][0].assign(self._inside(uh))
-        self.bufs[self.cur][1].assign(self._inside(v))
+        self.bufs[self.cur][0].assign(self.nodes.inside(uh).ravel())
+        self.bufs[self.cur][1].assign(self.nodes.inside(v).ravel())
 
     def get(self):
         b = self.bufs[self.cur]
-        return self._outside(b[0].numpy()), self._outside(b[1].numpy())
+        return self.nodes.outside(b[0].numpy()), self.nodes.outside(b[1].numpy())
 
     def snapshot(self):
         wp.copy(self.snap[0], self.bufs[self.cur][0])
