@@ -118,12 +118,27 @@ def agreement(model, dtc, H, backend, device, n=256):
     return max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(*out))
 
 
-def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 256) -> None:
+def use_warp_variant(variant: str, threads: int) -> None:
+    """Make backend 'warp' the fused step kernel (the product's) or the two-kernel candidate (``warp_split``)."""
+    import flexwheel.kernels.warp_backend as wb
+
+    if not hasattr(wb, "Fused"):
+        wb.Fused = wb.WarpBackend
+    if variant == "split":
+        sys.path.insert(0, str(Path(__file__).parent))
+        from warp_split import SplitBackend
+
+        wb.WarpBackend = SplitBackend
+    else:
+        wb.WarpBackend = wb.Fused
+    wb.WarpBackend.threads = threads
+
+
+def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 256,
+        warp_variant: str = "fused") -> None:
     model, dtc = load_model(mesh)
     if "warp" in backends:
-        from flexwheel.kernels.warp_backend import WarpBackend
-
-        WarpBackend.threads = warp_threads
+        use_warp_variant(warp_variant, warp_threads)
     try:
         bw = copy_bandwidth("cuda:0" if device == "cuda" else "cpu")
     except ImportError:
@@ -131,7 +146,7 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
     lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
              f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
-             f"Warp CUDA threads per block: {warp_threads}", "",
+             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}", "",
              "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy (256 steps at H=8, 16 else) |",
              "|---|---|---|---|---|---|---|---|---|"]
     rows = []
@@ -230,6 +245,8 @@ def main(argv=None) -> int:
     b.add_argument("--H", default="8,16,32")
     b.add_argument("--out")
     b.add_argument("--warp-threads", type=int, default=256, help="CUDA threads per block of the Warp step kernel")
+    b.add_argument("--warp-variant", default="fused", choices=["fused", "split"],
+                   help="fused: the product's kernel; split: the two-kernel candidate in benchmarks/warp_split.py")
     c = sub.add_parser("axis-cut")
     c.add_argument("--size", type=float, default=None)
     c.add_argument("--H", type=int, default=32)
@@ -241,7 +258,7 @@ def main(argv=None) -> int:
         prepare(args.out, args.H)
     else:
         run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out,
-            args.warp_threads)
+            args.warp_threads, args.warp_variant)
     return 0
 
 

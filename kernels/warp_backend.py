@@ -113,19 +113,18 @@ def bad6(y: vec6d):
 
 
 @wp.func
-def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64),
-              uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64),
-              hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64),
-              omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
-    """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
+def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64),
+                mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64),
+                forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int,
+                flag: wp.array(dtype=wp.int32)):
+    """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v): the lumped
+    per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2 (h = 0)."""
     h = hval[k]
     o = 6 * nh * i + k
     u6 = node6(uh_in, o, nh)
     v6 = node6(v_in, o, nh)
     m = mass[i]
-    r6 = -node_force(i, k, nh, h, bptr, bcol, bval, uh_in) - m * apply20(D6, k, nh, u6)
-    if beta > wp.float64(0.0):
-        r6 = r6 - beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
+    r6 = -f6 - m * apply20(D6, k, nh, u6)
     li = load_index[i]
     if li >= 0:
         fr = wp.float64(0.0)
@@ -154,6 +153,20 @@ def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), b
     store6(uh_out, o, nh, un)
     if bad6(vn) + bad6(un) > 0:
         flag[0] = 1
+
+
+@wp.func
+def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64),
+              uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
+              load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64,
+              beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+    """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
+    h = hval[k]
+    f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
+    if beta > wp.float64(0.0):
+        f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
+    node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index, load_table,
+                forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
 @wp.kernel

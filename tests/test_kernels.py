@@ -221,6 +221,29 @@ def test_split6_holds_the_node_tables(vmodel, omega):
         split6(np.ones((6, 6)))
 
 
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_benchmark_split_variant_matches_the_reference():
+    """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    import bench_kernels
+
+    import flexwheel.kernels.warp_backend as wb
+
+    try:
+        bench_kernels.use_warp_variant("split", 256)
+        assert wb.WarpBackend.__name__ == "SplitBackend"
+        res = V.backend_agreement(V.VerifyConfig(), n_steps=40, backends=("warp",))
+    finally:
+        bench_kernels.use_warp_variant("fused", 256)
+    assert wb.WarpBackend.__name__ == "WarpBackend"
+    assert len(res) == 2
+    for key, err in res.items():
+        assert err <= 1e-9, (key, err)
+
+
 @pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
 def test_follows_frequency_domain_with_dt2_error(frame):
     """Half a revolution at 300 km/h under 100 kN + 25 kN at 100 Hz: error small and O(dt^2)."""
