@@ -134,7 +134,7 @@ def use_warp_variant(variant: str, threads: int) -> None:
     wb.WarpBackend.threads = threads
 
 
-def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 256,
+def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 128,
         warp_variant: str = "fused") -> None:
     model, dtc = load_model(mesh)
     if "warp" in backends:
@@ -244,7 +244,7 @@ def main(argv=None) -> int:
     b.add_argument("--backends", default="numpy,warp")
     b.add_argument("--H", default="8,16,32")
     b.add_argument("--out")
-    b.add_argument("--warp-threads", type=int, default=256, help="CUDA threads per block of the Warp step kernel")
+    b.add_argument("--warp-threads", type=int, default=128, help="CUDA threads per block of the Warp step kernel")
     b.add_argument("--warp-variant", default="fused", choices=["fused", "split"],
                    help="fused: the product's kernel; split: the two-kernel candidate in benchmarks/warp_split.py")
     c = sub.add_parser("axis-cut")

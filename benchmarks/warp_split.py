@@ -1,7 +1,7 @@
 """A candidate layout of the Warp CUDA step, for ``bench_kernels.py run --warp-variant split``: two kernels a step.
 
 ``force_kernel`` runs one thread per (dof row, harmonic), three times the threads of the fused kernel and
-56 registers a thread (ptxas, sm_90) instead of 100, writing K_h u (+ beta K_h v) to a buffer R;
+56 registers a thread instead of 96 (sm_90, ``kernel_resources.py``), writing K_h u (+ beta K_h v) to a buffer R;
 ``kick_kernel`` then applies ``warp_backend.node_update`` per (node, harmonic). It moves R once more (written and
 read: half the state's bytes again) in exchange for more threads in flight on the force. Same arithmetic as the
 fused kernel (tests/test_kernels.py checks it against the NumPy reference on the CPU).
@@ -76,7 +76,9 @@ def row_force(r: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, rval: F,
 
 @wp.kernel
 def force_kernel(nh: int, bptr: I, bcol: I, rval: F, hval: F, u: F, v: F, beta: wp.float64, R: F):
-    r, k = wp.tid()
+    t = wp.tid()
+    r = t / nh
+    k = t - nh * r
     h = hval[k]
     f = row_force(r, k, nh, h, bptr, bcol, rval, u)
     if beta > wp.float64(0.0):
@@ -86,12 +88,14 @@ def force_kernel(nh: int, bptr: I, bcol: I, rval: F, hval: F, u: F, v: F, beta: 
 
 
 @wp.kernel
-def kick_kernel(j: int, nh: int, R: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I, Av: F, Af: F,
-                D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
+def kick_kernel(j: int, nh: int, R: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I, Av: F,
+                Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
                 dt: wp.float64, lagrangian: int, nq: int, flag: I):
-    i, k = wp.tid()
-    node_update(i, k, j, nh, node6(R, 6 * nh * i + k, nh), uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
-                load_index, load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+    t = wp.tid()
+    i = t / nh
+    k = t - nh * i
+    node_update(i, k, j, nh, node6(R, 6 * nh * i + k, nh), uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6,
+                hval, load_index, load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
 class SplitBackend(WarpBackend):
@@ -106,12 +110,12 @@ class SplitBackend(WarpBackend):
         src, dst = self.bufs[self.cur], self.bufs[1 - self.cur]
         c, nh = self.const, self.tab.nh
         omega, dt, beta, lagrangian, nq = self.scalars
-        wp.launch(force_kernel, dim=(3 * self.tab.n_nodes, nh), device=self.device, block_dim=self.threads,
+        wp.launch(force_kernel, dim=3 * self.tab.n_nodes * nh, device=self.device, block_dim=self.threads,
                   inputs=[nh, c["bptr"], c["bcol"], self.rval, c["hval"], src[0], src[1], beta, self.R])
-        wp.launch(kick_kernel, dim=(self.tab.n_nodes, nh), device=self.device, block_dim=self.threads,
-                  inputs=[j, nh, self.R, src[0], src[1], dst[0], dst[1], c["mass"], c["cls"], c["Av"], c["Af"],
-                          c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces, self.taus, self.fc0,
-                          omega, dt, lagrangian, nq, self.flag])
+        wp.launch(kick_kernel, dim=self.tab.n_nodes * nh, device=self.device, block_dim=self.threads,
+                  inputs=[j, nh, self.R, src[0], src[1], dst[0], dst[1], c["mass"], c["cls"], c["Av"],
+                          c["Af"], c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces, self.taus,
+                          self.fc0, omega, dt, lagrangian, nq, self.flag])
         self.cur = 1 - self.cur
 
     def _advance_cpu(self, m):

@@ -170,7 +170,8 @@ def split6(Mx: np.ndarray) -> np.ndarray:
     if np.any(rest != 0.0):
         raise KernelError("a per-node 6x6 table couples (r, theta) with z; the kernels assume they decouple")
     lead = Mx.shape[:-2]
-    return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)], axis=-1)
+    return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)],
+                          axis=-1)
 
 
 @dataclass

@@ -2,13 +2,14 @@
 
 Inputs are ``operators.NodeTables``: A, C, S as 3x3 node blocks of their 12 structural non-zeros (~11 blocks a
 node on the default wheelset, 12 consecutive values each), the nodes renumbered by reverse Cuthill-McKee so
-that a thread block's neighbours are close in memory, every array flat. A thread walks its node's
-blocks once (``node_force``: the (A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows), adds
-the lumped per-node terms, and applies the implicit-midpoint kick and the drift (``operators``):
-v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are stored as their (r, theta) 4x4
-and z 2x2 parts (``operators.split6``, 20 values). Threads of one node are consecutive harmonics, so their block
-loads are one broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so
-the threads of a node read consecutive addresses.
+that a thread block's neighbours are close in memory, every array flat. A thread walks its node's blocks once,
+four at a time (``node_force``: the (A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows),
+then ``node_update`` adds the lumped per-node terms and loads and applies the implicit-midpoint kick and the
+drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are
+stored as their (r, theta) 4x4 and z 2x2 parts (``operators.split6``, 20 values). Threads of one node are
+consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one broadcast each; the state is
+stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of a node read consecutive
+addresses.
 The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA a block
 of steps is captured once into a graph (wp.ScopedCapture) and replayed; on the CPU one launch of a serial
 kernel runs the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a
@@ -25,12 +26,14 @@ from .operators import KernelError, NodeTables, StepTables
 wp.config.quiet = True
 wp.set_module_options({"enable_backward": False})
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
+F = wp.array(dtype=wp.float64)
+I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
 
 
 @wp.func
-def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: wp.array(dtype=wp.int32),
-                bval: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.float64)):
+def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I,
+                bval: F, x: F):
     """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
     S rt tr tz zt) on its neighbour's cos/sin 3-vectors, harmonic k."""
     o = 6 * nh * bcol[b] + k
@@ -56,8 +59,8 @@ def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: wp
 
 
 @wp.func
-def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: wp.array(dtype=wp.int32),
-               bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.float64)):
+def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I,
+               bcol: I, bval: F, x: F):
     """K_h [P~; P-] on node i's 6-vector [r~, theta~, z~, r-, theta-, z-] for harmonic k: one pass of its blocks,
     four at a time so that their loads are in flight together (the chain of dependent loads is what limits)."""
     h2 = h * h
@@ -75,13 +78,13 @@ def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: wp.array(dtype=wp.i
 
 
 @wp.func
-def node6(x: wp.array(dtype=wp.float64), o: int, nh: int):
+def node6(x: F, o: int, nh: int):
     """Node 6-vector [r~, theta~, z~, r-, theta-, z-] at flat offset o = 6 nh i + k of the (dof, cos/sin, h) state."""
     return vec6d(x[o], x[o + 2 * nh], x[o + 4 * nh], x[o + nh], x[o + 3 * nh], x[o + 5 * nh])
 
 
 @wp.func
-def store6(x: wp.array(dtype=wp.float64), o: int, nh: int, y: vec6d):
+def store6(x: F, o: int, nh: int, y: vec6d):
     x[o] = y[0]
     x[o + 2 * nh] = y[1]
     x[o + 4 * nh] = y[2]
@@ -91,12 +94,12 @@ def store6(x: wp.array(dtype=wp.float64), o: int, nh: int, y: vec6d):
 
 
 @wp.func
-def row4(M: wp.array(dtype=wp.float64), b: int, st: int, y: vec6d):
+def row4(M: F, b: int, st: int, y: vec6d):
     return M[b] * y[0] + M[b + st] * y[1] + M[b + 2 * st] * y[3] + M[b + 3 * st] * y[4]
 
 
 @wp.func
-def apply20(M: wp.array(dtype=wp.float64), b: int, st: int, y: vec6d):
+def apply20(M: F, b: int, st: int, y: vec6d):
     """A split 6x6 table (``operators.split6``; value q at b + q st) times y: the (r, theta) 4x4 and the z 2x2."""
     a = b + 16 * st
     return vec6d(row4(M, b, st, y), row4(M, b + 4 * st, st, y), M[a] * y[2] + M[a + st] * y[5],
@@ -113,18 +116,17 @@ def bad6(y: vec6d):
 
 
 @wp.func
-def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64),
-                mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64),
-                forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int,
-                flag: wp.array(dtype=wp.int32)):
+def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, uh_out: F, v_out: F,
+                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
+                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int,
+                flag: I):
     """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v): the lumped
     per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2 (h = 0)."""
     h = hval[k]
     o = 6 * nh * i + k
     u6 = node6(uh_in, o, nh)
     v6 = node6(v_in, o, nh)
-    m = mass[i]
-    r6 = -f6 - m * apply20(D6, k, nh, u6)
+    r6 = -f6 - mass[i] * apply20(D6, k, nh, u6)
     li = load_index[i]
     if li >= 0:
         fr = wp.float64(0.0)
@@ -147,7 +149,7 @@ def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: wp.array(dtyp
     if h == wp.float64(0.0):
         r6 = r6 + vec6d(fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     base = 20 * nh * cls[nh * i + k] + k
-    vn = apply20(Av, base, nh, v6) + (dt / m) * apply20(Af, base, nh, r6)
+    vn = apply20(Av, base, nh, v6) + (dt / mass[i]) * apply20(Af, base, nh, r6)
     un = u6 + dt * vn
     store6(v_out, o, nh, vn)
     store6(uh_out, o, nh, un)
@@ -156,10 +158,10 @@ def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: wp.array(dtyp
 
 
 @wp.func
-def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64),
-              uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
-              load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64,
-              beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+def node_step(i: int, k: int, j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F,
+              uh_out: F, v_out: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I,
+              load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
+              beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
     h = hval[k]
     f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
@@ -170,21 +172,23 @@ def node_step(i: int, k: int, j: int, nh: int, bptr: wp.array(dtype=wp.int32), b
 
 
 @wp.kernel
-def step_kernel(j: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_in: wp.array(dtype=wp.float64), v_in: wp.array(dtype=wp.float64), uh_out: wp.array(dtype=wp.float64), v_out: wp.array(dtype=wp.float64),
-                mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32), load_table: wp.array(dtype=wp.float64),
-                forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64, beta: wp.float64,
-                lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+def step_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
+                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
+                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64,
+                lagrangian: int, nq: int, flag: I):
     """CUDA: step j of a block for every (node, harmonic) thread."""
-    i, k = wp.tid()
+    t = wp.tid()
+    i = t / nh
+    k = t - nh * i
     node_step(i, k, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
               load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 @wp.kernel
-def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: wp.array(dtype=wp.int32), bcol: wp.array(dtype=wp.int32), bval: wp.array(dtype=wp.float64), uh_a: wp.array(dtype=wp.float64), v_a: wp.array(dtype=wp.float64),
-                 uh_b: wp.array(dtype=wp.float64), v_b: wp.array(dtype=wp.float64), mass: wp.array(dtype=wp.float64), cls: wp.array(dtype=wp.int32), Av: wp.array(dtype=wp.float64), Af: wp.array(dtype=wp.float64), D6: wp.array(dtype=wp.float64), hval: wp.array(dtype=wp.float64), load_index: wp.array(dtype=wp.int32),
-                 load_table: wp.array(dtype=wp.float64), forces: wp.array(dtype=wp.float64), taus: wp.array(dtype=wp.float64), fc0: wp.array(dtype=wp.float64), omega: wp.float64, dt: wp.float64,
-                 beta: wp.float64, lagrangian: int, nq: int, flag: wp.array(dtype=wp.int32)):
+def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, uh_a: F, v_a: F,
+                 uh_b: F, v_b: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I,
+                 load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
+                 beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """CPU: a whole block of steps in one launch (serial loops; even steps a -> b, odd b -> a)."""
     for s in range(nsteps):
         for i in range(n_nodes):
@@ -198,7 +202,9 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: wp.array(dtype=wp.int
 
 
 class WarpBackend:
-    threads = 256  # CUDA threads per block of the step kernel
+    # CUDA threads a block: at 96 registers a thread (sm_90, benchmarks/kernel_resources.py) an SM holds 20 warps
+    # in blocks of 128, 16 in blocks of 256
+    threads = 128
 
     def __init__(self, tab: StepTables, device: str):
         wp.init()
@@ -259,7 +265,7 @@ class WarpBackend:
 
     def _launch(self, j):
         src, dst = self.bufs[self.cur], self.bufs[1 - self.cur]
-        wp.launch(step_kernel, dim=(self.tab.n_nodes, self.tab.nh), inputs=self._step_inputs(j, src, dst),
+        wp.launch(step_kernel, dim=self.tab.n_nodes * self.tab.nh, inputs=self._step_inputs(j, src, dst),
                   device=self.device, block_dim=self.threads)
         self.cur = 1 - self.cur
 
