@@ -10,8 +10,8 @@ for another arch re-initialises it, which invalidates Taichi integrators made be
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
 inner loops serially too) and offers no user CUDA-graph capture, so unrolled top-level loops are the way to put
 several steps in one launch. Measured here (2-core CPU, 387-dof model, H = 3): UNROLL = 16 took 115 s to
-compile, UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s); on the H100 UNROLL = 4 gives
-6 200-14 000 steps/s on the default wheelset (benchmarks/results/kernels_h100.md).
+compile, UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s) (these with the earlier CSR-row
+kernel); on the H100 that kernel ran 6 200-14 000 steps/s on the default wheelset (kernels_h100.md).
 """
 
 import numpy as np
