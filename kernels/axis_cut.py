@@ -8,7 +8,8 @@ dt_critical is below the target (the smallest dt_critical of the low harmonics),
 the smallest radius such that no remaining node's Gershgorin bound of M^-1 K_h exceeds the target's
 (then confirmed by the power iteration). The cut is a model (``AxisCutModel``): the frequency-domain solver
 (``harmonic_response``) and the integrators see the same constraints, and the accuracy cost is measured by
-comparing its frequency-domain response with the uncut model's (``benchmarks/bench_axis_cut.py``).
+comparing its frequency-domain response with the uncut model's (``benchmarks/bench_kernels.py axis-cut``).
+A scenario asks for it with ``[integration] axis_cut = true``.
 """
 from __future__ import annotations
 

@@ -311,9 +311,12 @@ class RunResult:
         lines = [f"scenario {self.scenario}: {s['n_dofs']} dofs, H = {s['harmonics']}, {s['frame']} frame, "
                  f"Omega = {s['omega_rad_s']:.2f} rad/s, {s['backend']}/{s['device']}",
                  f"  dt = {s['dt_s']:.3e} s (critical {s['dt_critical_s']:.3e} s), {s['steps']} steps to "
-                 f"t = {s['t_end_s']:.4f} s, {s['samples']} samples, {s['mesh_frames']} mesh frames",
-                 f"  wall: set-up {s['setup_s']:.1f} s, stepping {s['stepping_s']:.1f} s "
-                 f"({s['steps_per_s']:.0f} steps/s), total {s['wall_s']:.1f} s"]
+                 f"t = {s['t_end_s']:.4f} s, {s['samples']} samples, {s['mesh_frames']} mesh frames"]
+        if s.get("axis_cut_radii_m"):
+            lines.append("  axis cut: " + ", ".join(f"h = {h}: r < {r * 1e3:.1f} mm clamped"
+                                                 for h, r in s["axis_cut_radii_m"].items()))
+        lines.append(f"  wall: set-up {s['setup_s']:.1f} s, stepping {s['stepping_s']:.1f} s "
+                     f"({s['steps_per_s']:.0f} steps/s), total {s['wall_s']:.1f} s")
         for g in s["gauges"]:
             lines.append(f"  gauge {g['gauge']} (contact {g['contact']}): Qa {g['Qa_min_N'] / 1e3:.2f}..{g['Qa_max_N'] / 1e3:.2f} kN, "
                          f"Qm {g['Qm_min_N'] / 1e3:.2f}..{g['Qm_max_N'] / 1e3:.2f} kN (mean {g['Qm_mean_N'] / 1e3:.2f} kN)")
@@ -386,6 +389,11 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     # the calibration reads harmonic 1 only (static_gain: G = |eps_1| |beta_1| / q), so h = 1 suffices
     gains = np.array([inst.static_gain(model, p, layout, harmonics=1, contact=c) for p, c in zip(points, g_contact)])
 
+    cut_radii = {}
+    if scenario.axis_cut:  # both domains (initial state, integrator) see the cut model
+        from flexwheel.kernels.axis_cut import cut_axis
+
+        lumped, cut_radii, _ = cut_axis(lumped, omega, H, frame=scenario.frame)
     integ = make_integrator(lumped, omega, H, frame=scenario.frame, backend=backend, device=device,
                             dt=scenario.dt, safety=scenario.safety, damping=damping_td)
     dt = float(integ.dt)
@@ -409,7 +417,7 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     attrs = {"scenario": json.dumps(scenario.to_dict(), default=str), "scenario_name": scenario.name,
              "omega_rad_s": omega, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
              "dt_critical_per_harmonic_s": [float(integ.dt_critical[h]) for h in sorted(integ.dt_critical)],
-             "harmonics": H,
+             "harmonics": H, "axis_cut_radii_m": json.dumps({str(h): r for h, r in cut_radii.items()}),
              "frame": scenario.frame, "backend": backend, "device": device, "n_dofs": model.n,
              "steps_planned": n_steps, "output_every_steps": every, "gauges": gauges,
              "gauge_points": np.array(points), "gauge_contacts": g_contact, "contact_points": geo.contacts,
@@ -501,7 +509,8 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
         if rlog is not None:
             rlog.close()
         summary = _summary(out, scenario, model, omega, dt, integ, backend, device, steps_done, samples,
-                           rlog.n_frames if rlog else 0, setup_s, stepping_s, t0, complete, reason, gauges, g_contact)
+                           rlog.n_frames if rlog else 0, setup_s, stepping_s, t0, complete, reason, gauges, g_contact,
+                           cut_radii)
         result = RunResult(scenario.name, str(out), str(out / "results.h5"),
                            str(out / "recording.rrd") if rlog else None, complete, summary)
         result.to_json(out / "summary.json")
@@ -514,7 +523,7 @@ def _dt_critical(integ) -> float:
 
 
 def _summary(out, scenario, model, omega, dt, integ, backend, device, steps, samples, frames, setup_s, stepping_s,
-             t0, complete, reason, gauges, g_contact) -> dict:
+             t0, complete, reason, gauges, g_contact, cut_radii) -> dict:
     import h5py
 
     per_gauge = []
@@ -527,6 +536,6 @@ def _summary(out, scenario, model, omega, dt, integ, backend, device, steps, sam
                               "Qm_max_N": float(Qm[:, j].max()), "Qm_mean_N": float(Qm[:, j].mean())})
     return {"n_dofs": model.n, "harmonics": scenario.harmonics, "frame": scenario.frame, "omega_rad_s": omega,
             "backend": backend, "device": device, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
-            "steps": steps, "t_end_s": float(integ.t), "samples": samples, "mesh_frames": frames,
+            "axis_cut_radii_m": {str(h): r for h, r in cut_radii.items()}, "steps": steps, "t_end_s": float(integ.t), "samples": samples, "mesh_frames": frames,
             "setup_s": setup_s, "stepping_s": stepping_s, "steps_per_s": steps / stepping_s if stepping_s > 0 else 0.0,
             "wall_s": wallclock.perf_counter() - t0, "stop_reason": reason, "gauges": per_gauge}

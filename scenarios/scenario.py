@@ -12,6 +12,8 @@ File layout (every table but [[load]] optional; see scenarios/*.toml)::
     [model]       geometry = "default" | "path.toml" (relative to the scenario file); mesh_size (m); harmonics (H)
     [motion]      speed_kmh | omega_rad_s;  duration_s | revolutions
     [integration] frame = "lagrangian" | "eulerian"; dt (s); safety; initial = "zero" | "static" | "steady";
+                  axis_cut = true | false (``kernels.axis_cut``: high harmonics clamped near the axis so
+                  they keep the low harmonics' time step; both domains see the cut model);
                   damping = {type = "rayleigh", alpha, beta} | {type = "modal", zeta}
     [[load]]      contact; vertical, lateral = {type = "constant", value} |
                   {type = "tones", mean, amplitudes, freqs_hz, phases_deg} |
@@ -25,8 +27,8 @@ File layout (every table but [[load]] optional; see scenarios/*.toml)::
                   rerun (default true)
     [run]         backend = "numpy" | "warp" | "taichi"; device = "cpu" | "cuda"
 
-Defaults: harmonics 4, frame lagrangian, dt = safety (0.9) x the critical step, initial "static", no
-damping, backend numpy on the cpu.
+Defaults: harmonics 4, frame lagrangian, dt = safety (0.9) x the critical step, initial "static", no axis
+cut, no damping, backend numpy on the cpu.
 """
 from __future__ import annotations
 
@@ -93,6 +95,7 @@ class Scenario:
     dt: float | None = None
     safety: float = 0.9
     initial: str = "static"
+    axis_cut: bool = False
     damping: Damping | None = None
     loads: tuple[ContactLoad, ...] = ()
     outputs: Outputs = field(default_factory=Outputs)
@@ -334,7 +337,8 @@ def scenario_from_dict(d: dict, name: str = "scenario", base: Path | None = None
         if kw.get("speed_kmh", kw.get("omega_rad_s")) == 0.0:
             raise ScenarioError("motion.revolutions: the wheelset does not turn (speed 0); give motion.duration_s")
 
-    it = _keys(d.get("integration", {}), {"frame", "dt", "safety", "initial", "damping"}, set(), "integration")
+    it = _keys(d.get("integration", {}), {"frame", "dt", "safety", "initial", "axis_cut", "damping"}, set(),
+               "integration")
     if "frame" in it:
         kw["frame"] = _choice(it["frame"], FRAMES, "integration.frame")
     if "dt" in it:
@@ -343,6 +347,8 @@ def scenario_from_dict(d: dict, name: str = "scenario", base: Path | None = None
         kw["safety"] = _num(it["safety"], "integration.safety", 0.0, True, hi=1.0)
     if "initial" in it:
         kw["initial"] = _choice(it["initial"], INITIAL, "integration.initial")
+    if "axis_cut" in it:
+        kw["axis_cut"] = _bool(it["axis_cut"], "integration.axis_cut")
     if "damping" in it:
         kw["damping"] = _damping(it["damping"])
 

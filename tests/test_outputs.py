@@ -4,6 +4,7 @@ the Rerun recording read back with rerun.chunk.RrdReader. A toy wheelset, a few 
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tracemalloc
 
@@ -420,3 +421,31 @@ show_rotation = true
     monkeypatch.setenv("DISPLAY", ":0")
     cmd = viewer_command(tmp_path / "out" / "recording.rrd")
     assert cmd[0].endswith("rerun") and cmd[1].endswith("recording.rrd")
+
+
+def test_axis_cut_scenario(toy_path, tmp_path):
+    """integration.axis_cut: larger dt for H = 8, the radii reported, and the steady start still on the
+    frequency-domain solution of the same (cut) system."""
+    from flexwheel.kernels.axis_cut import cut_axis
+
+    base = scenario(toy_path, model__harmonics=8, outputs__mesh_every=0, motion__duration_s=1.5e-4)
+    cut = scenario(toy_path, model__harmonics=8, outputs__mesh_every=0, motion__duration_s=1.5e-4,
+                   integration__axis_cut=True)
+    r0 = run_scenario(base, out_dir=tmp_path / "uncut", progress=False)
+    r1 = run_scenario(cut, out_dir=tmp_path / "cut", progress=False)
+    assert r0.summary["axis_cut_radii_m"] == {}
+    radii = r1.summary["axis_cut_radii_m"]
+    assert set(radii) and all(int(h) > 4 for h in radii)
+    assert r1.summary["dt_s"] > 1.3 * r0.summary["dt_s"]
+    assert "axis cut: h = " in r1.table()
+    model = assemble_model(load_geometry(toy_path)).lumped()
+    cut_model, _, _ = cut_axis(model, 150.0, 8)
+    with h5py.File(r1.results) as f:
+        t, Qm = f["time"][:], f["bridge/Qm"][:, 0]
+        gain, g = f.attrs["gains"][0], f.attrs["gauge_points"][0]
+        assert json.loads(f.attrs["axis_cut_radii_m"]) == radii
+    tones = [Tone(1e5, 0.0, 0.0, 0), Tone(2.5e4, 2 * np.pi * 20.0, 0.0, 0)]
+    resp = harmonic_response(cut_model, 150.0, 8, tones)
+    ref = inst.measured_force(*inst.bridge_channels(resp.gauge_amplitudes(g, t), inst.bridge_layout(16)), gain)
+    assert Qm[0] == pytest.approx(ref[0], rel=1e-12)
+    assert np.abs(Qm - ref).max() < 1e-5 * ref.max()

@@ -119,6 +119,7 @@ vertical = 1e5
     ("integration.initial", "rest", r"integration.initial: expected one of"),
     ("integration.dt", -1e-6, r"integration.dt: must be > 0"),
     ("integration.safety", 1.5, r"integration.safety: must be <= 1"),
+    ("integration.axis_cut", 1, r"integration.axis_cut: expected true or false"),
     ("integration.damping", {"type": "viscous"}, r"integration.damping.type: expected one of 'rayleigh', 'modal'"),
     ("integration.damping", {"type": "rayleigh", "zeta": 0.01}, r"integration.damping: unknown key\(s\) zeta"),
     ("integration.damping", {"type": "rayleigh"}, r"integration.damping: a Rayleigh damping needs alpha"),
