@@ -32,8 +32,7 @@ WLIMIT = wp.constant(wp.float64(LIMIT))
 
 
 @wp.func
-def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I,
-                bval: F, x: F):
+def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
     """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
     S rt tr tz zt) on its neighbour's cos/sin 3-vectors, harmonic k."""
     o = 6 * nh * bcol[b] + k
@@ -59,10 +58,9 @@ def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I,
 
 
 @wp.func
-def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I,
-               bcol: I, bval: F, x: F):
+def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
     """K_h [P~; P-] on node i's 6-vector [r~, theta~, z~, r-, theta-, z-] for harmonic k: one pass of its blocks,
-    four at a time so that their loads are in flight together (the chain of dependent loads is what limits)."""
+    four at a time so that their loads are in flight together (chains of dependent loads limited the v1 kernel)."""
     h2 = h * h
     f = vec6d()
     b = int(bptr[i])
@@ -116,10 +114,9 @@ def bad6(y: vec6d):
 
 
 @wp.func
-def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, uh_out: F, v_out: F,
-                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
-                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int,
-                flag: I):
+def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
+                cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+                omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
     """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v): the lumped
     per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2 (h = 0)."""
     h = hval[k]
