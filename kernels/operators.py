@@ -168,7 +168,7 @@ def split6(Mx: np.ndarray) -> np.ndarray:
     rest[..., p[:, None], p] = 0.0
     rest[..., a[:, None], a] = 0.0
     if np.any(rest != 0.0):
-        raise KernelError("a per-node 6x6 table couples (r, theta) with z; the kernels assume they decouple")
+        raise KernelError("kernel tables: a per-node 6x6 table couples (r, theta) with z; the kernels assume they decouple")
     lead = Mx.shape[:-2]
     return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)],
                           axis=-1)
