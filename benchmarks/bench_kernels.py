@@ -207,11 +207,12 @@ def axis_cut_cost(size, H: int, out: str | None) -> None:
     lines = [f"# Axis cut of high harmonics, default wheelset ({model.n} dofs), H = {H}, 300 km/h", "",
              f"cut_axis took {t_cut:.1f} s; dt = 0.9 x min dt_critical: uncut {0.9 * min(dtc.values()):.3e} s, "
              f"cut {0.9 * min(dtc_cut.values()):.3e} s", "",
-             "| h | dt_critical uncut (s) | r_cut (m) | dt_critical cut (s) | max gauge-strain amplitude change / max amplitude |",
+             "| h | dt_critical uncut (s) | clamped r <= (m) | dt_critical cut (s) | max gauge-strain amplitude change / max amplitude |",
              "|---|---|---|---|---|"]
     scale = np.abs(a0).max()
     for h in range(H + 1):
-        lines.append(f"| {h} | {dtc[h]:.3e} | {radii.get(h, 0.0):.4f} | {dtc_cut[h]:.3e} | "
+        rc = f"{radii[h]:.4f}" if h in radii else "-"
+        lines.append(f"| {h} | {dtc[h]:.3e} | {rc} | {dtc_cut[h]:.3e} | "
                      f"{np.abs(a1[:, h] - a0[:, h]).max() / scale:.1e} |")
     lines += ["", "Frequency-domain response to 100 kN + 25 kN at 100 Hz on both contacts, one revolution:",
               f"- gauge strain amplitudes (all harmonics): max change {np.abs(a1 - a0).max() / scale:.2e} of the largest",

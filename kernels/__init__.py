@@ -6,7 +6,7 @@ mass (``model.lumped()``); a ``KernelInputs`` (saved without gmsh, ``KernelInput
 
 The run uses dt = safety x min over the harmonics of dt_critical. High harmonics near the axis make that small
 (default wheelset: 2.90e-7 s for h <= 5, 5.54e-8 s at h = 32); ``axis_cut.cut_axis(model, omega, H)`` returns
-the model with, per high harmonic, the axle-core nodes (r < r_cut(h), 6-21 mm) clamped, which restores
+the model with, per high harmonic, the axle-core nodes (r <= r_cut(h), 6-21 mm) clamped, which restores
 dt ~ 2.1e-7 s at H = 32 with a frequency-domain change of 1e-13 (benchmarks/results/kernels_axis_cut.md); pass
 that model to both ``make_integrator`` and ``harmonic_response`` (a scenario does it with ``[integration]
 axis_cut = true``). The cut is opt-in: nothing is left out silently.

@@ -4,7 +4,7 @@ The term h^2 C ~ h^2 / r^2 makes the highest frequency of harmonic h grow like h
 node radius off the axis: on the default wheelset dt_critical falls from 2.90e-7 s (h <= 4) to 2.16e-7 (h = 8),
 1.10e-7 (h = 16) and 5.54e-8 s (h = 32). Harmonic h of a load on the tread decays towards the axis roughly
 like r^h, so its amplitude on the axle core is negligible. ``cut_axis`` clamps, for each harmonic whose
-dt_critical is below the target (the smallest dt_critical of the low harmonics), the nodes with r < r_cut(h),
+dt_critical is below the target (the smallest dt_critical of the low harmonics), the nodes with r <= r_cut(h),
 the smallest radius such that no remaining node's Gershgorin bound of M^-1 K_h exceeds the target's
 (then confirmed by the power iteration). The cut is a model (``AxisCutModel``): the frequency-domain solver
 (``harmonic_response``) and the integrators see the same constraints, and the accuracy cost is measured by
@@ -23,17 +23,16 @@ from flexwheel.model.system import AxisymmetricModel
 
 @dataclass
 class AxisCutModel(AxisymmetricModel):
-    """An AxisymmetricModel whose harmonic h also clamps the nodes with r < r_cut[h] (h -> radius, m)."""
+    """An AxisymmetricModel whose harmonic h also clamps the nodes with r <= r_cut[h] (h -> the largest clamped
+    radius, m; r_cut[h] = 0 clamps the axis nodes; a harmonic not in r_cut is not cut)."""
 
     r_cut: dict = None
 
     def free_dofs(self, h: int) -> np.ndarray:
         free = super().free_dofs(h)
-        rc = (self.r_cut or {}).get(h, 0.0)
-        if rc <= 0:
+        if h not in (self.r_cut or {}):
             return free
-        keep = self.mesh.nodes[free // 3, 0] >= rc
-        return free[keep]
+        return free[self.mesh.nodes[free // 3, 0] > self.r_cut[h]]
 
 
 def gershgorin_nodes(model, h: int) -> np.ndarray:
@@ -44,10 +43,11 @@ def gershgorin_nodes(model, h: int) -> np.ndarray:
     return np.asarray(rows).reshape(-1, 3).max(axis=1)
 
 
-def cut_radius(model, h: int, g_max: float) -> float:
-    """Smallest radius outside which every node's Gershgorin bound of harmonic h is <= g_max (0: no cut)."""
+def cut_radius(model, h: int, g_max: float) -> float | None:
+    """The largest radius of a node whose Gershgorin bound of harmonic h exceeds g_max (None: no node does);
+    clamping the nodes with r <= it leaves every bound <= g_max."""
     over = gershgorin_nodes(model, h) > g_max
-    return float(np.nextafter(model.mesh.nodes[over, 0].max(), np.inf)) if over.any() else 0.0
+    return float(model.mesh.nodes[over, 0].max()) if over.any() else None
 
 
 def _with_cut(model, radii):
@@ -76,7 +76,7 @@ def cut_axis(model, omega: float, harmonics, frame: str = "lagrangian", low: int
             if dtc[h] >= (1 - tol) * target:
                 break
             rc = cut_radius(model, h, g)
-            if rc > radii.get(h, 0.0):
+            if rc is not None and rc > radii.get(h, -1.0):
                 radii[h] = rc
                 dtc[h] = make_integrator(_with_cut(model, {h: rc}), omega, [h], frame=frame).dt_critical[h]
             g *= 0.8

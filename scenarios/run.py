@@ -313,7 +313,7 @@ class RunResult:
                  f"  dt = {s['dt_s']:.3e} s (critical {s['dt_critical_s']:.3e} s), {s['steps']} steps to "
                  f"t = {s['t_end_s']:.4f} s, {s['samples']} samples, {s['mesh_frames']} mesh frames"]
         if s.get("axis_cut_radii_m"):
-            lines.append("  axis cut: " + ", ".join(f"h = {h}: r < {r * 1e3:.1f} mm clamped"
+            lines.append("  axis cut: " + ", ".join(f"h = {h}: r <= {r * 1e3:.1f} mm clamped"
                                                  for h, r in s["axis_cut_radii_m"].items()))
         lines.append(f"  wall: set-up {s['setup_s']:.1f} s, stepping {s['stepping_s']:.1f} s "
                      f"({s['steps_per_s']:.0f} steps/s), total {s['wall_s']:.1f} s")
@@ -536,6 +536,7 @@ def _summary(out, scenario, model, omega, dt, integ, backend, device, steps, sam
                               "Qm_max_N": float(Qm[:, j].max()), "Qm_mean_N": float(Qm[:, j].mean())})
     return {"n_dofs": model.n, "harmonics": scenario.harmonics, "frame": scenario.frame, "omega_rad_s": omega,
             "backend": backend, "device": device, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
-            "axis_cut_radii_m": {str(h): r for h, r in cut_radii.items()}, "steps": steps, "t_end_s": float(integ.t), "samples": samples, "mesh_frames": frames,
+            "axis_cut_radii_m": {str(h): r for h, r in cut_radii.items()}, "steps": steps, "t_end_s": float(integ.t),
+            "samples": samples, "mesh_frames": frames,
             "setup_s": setup_s, "stepping_s": stepping_s, "steps_per_s": steps / stepping_s if stepping_s > 0 else 0.0,
             "wall_s": wallclock.perf_counter() - t0, "stop_reason": reason, "gauges": per_gauge}

@@ -271,20 +271,20 @@ def test_check_records_and_json(tmp_path):
 
 
 def test_axis_cut_model_is_seen_by_both_domains(vmodel, omega):
-    """AxisCutModel clamps r < r_cut for its harmonic only; the integrator follows the cut model's FD solution."""
+    """AxisCutModel clamps r <= r_cut for its harmonic only; the integrator follows the cut model's FD solution."""
     from flexwheel.kernels.axis_cut import _with_cut
 
     cut = _with_cut(vmodel, {3: 0.05})
     r = vmodel.mesh.nodes[:, 0]
     assert np.array_equal(cut.free_dofs(2), vmodel.free_dofs(2))
     f3 = cut.free_dofs(3)
-    assert np.all(r[f3 // 3] >= 0.05) and set(f3) == {d for d in vmodel.free_dofs(3) if r[d // 3] >= 0.05}
+    assert np.all(r[f3 // 3] > 0.05) and set(f3) == {d for d in vmodel.free_dofs(3) if r[d // 3] > 0.05}
     a = V.follow(V.VerifyConfig(backend="numpy"), 300.0, 100.0, "lagrangian", 0.25, model=cut)
     assert a["gauge"] < 1e-4 and a["qm"] < 1e-4
     it = make_integrator(cut, omega, H)
     it.set_state(*_random_state(vmodel, H))
     U, _ = it.state()
-    assert np.all(U[3][:, 3 * np.flatnonzero(r < 0.05)[:, None] + np.arange(3)] == 0)
+    assert np.all(U[3][:, 3 * np.flatnonzero(r <= 0.05)[:, None] + np.arange(3)] == 0)
 
 
 def test_consistent_mass_model_is_lumped_for_the_integrator(vmodel, omega):
