@@ -5,7 +5,9 @@ One kernel launch runs UNROLL steps: its body is UNROLL top-level parallel loops
 (unrolled with ti.static), which Taichi runs one after the other with a device-wide barrier between them,
 so the parallel loop is never serialised and no Python runs between those steps. The state ping-pongs
 between two buffer pairs (even steps a -> b, odd b -> a). Taichi is initialised once per process; asking
-for another arch re-initialises it, which invalidates Taichi integrators made before.
+for another arch re-initialises it, which invalidates Taichi integrators made before. ti.init sets
+flush-to-zero for the whole process (after it, float("5e-324") is 0.0): numbers below 2.2e-308 become 0 in
+every later computation of the process, NumPy's included; nothing here depends on them.
 
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
 inner loops serially too) and offers no user CUDA-graph capture, so unrolled top-level loops are the way to put
