@@ -56,15 +56,17 @@ def _with_cut(model, radii):
 
 
 def cut_axis(model, omega: float, harmonics, frame: str = "lagrangian", low: int = 4, tol: float = 0.05,
-             max_refine: int = 6):
+             max_refine: int = 6, damping=None):
     """(AxisCutModel, {h: r_cut}, {h: dt_critical}) of a lumped model: high harmonics keep the low ones' dt.
 
     The target is min dt_critical over h <= low; a cut harmonic whose power-iteration dt_critical is still
-    below (1 - tol) x target gets a lower Gershgorin threshold (x 0.8) and a larger cut, up to max_refine times."""
+    below (1 - tol) x target gets a lower Gershgorin threshold (x 0.8) and a larger cut, up to max_refine times.
+    The dt_critical returned are those of the cut model with ``damping`` (as ``make_integrator``'s), so they
+    can be passed on as its ``dt_critical``."""
     from . import _harmonics, make_integrator
 
     hs = _harmonics(harmonics)
-    dtc = dict(make_integrator(model, omega, hs, frame=frame).dt_critical)
+    dtc = dict(make_integrator(model, omega, hs, frame=frame, damping=damping).dt_critical)
     target = min(v for h, v in dtc.items() if h <= low)
     free0 = np.zeros(model.n, bool)
     free0[model.free_dofs(0)] = True
@@ -78,6 +80,7 @@ def cut_axis(model, omega: float, harmonics, frame: str = "lagrangian", low: int
             rc = cut_radius(model, h, g)
             if rc is not None and rc > radii.get(h, -1.0):
                 radii[h] = rc
-                dtc[h] = make_integrator(_with_cut(model, {h: rc}), omega, [h], frame=frame).dt_critical[h]
+                dtc[h] = make_integrator(_with_cut(model, {h: rc}), omega, [h], frame=frame,
+                                         damping=damping).dt_critical[h]
             g *= 0.8
     return _with_cut(model, radii), radii, dtc

@@ -389,13 +389,13 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     # the calibration reads harmonic 1 only (static_gain: G = |eps_1| |beta_1| / q), so h = 1 suffices
     gains = np.array([inst.static_gain(model, p, layout, harmonics=1, contact=c) for p, c in zip(points, g_contact)])
 
-    cut_radii = {}
+    cut_radii, dtc = {}, None
     if scenario.axis_cut:  # both domains (initial state, integrator) see the cut model
         from flexwheel.kernels.axis_cut import cut_axis
 
-        lumped, cut_radii, _ = cut_axis(lumped, omega, H, frame=scenario.frame)
+        lumped, cut_radii, dtc = cut_axis(lumped, omega, H, frame=scenario.frame, damping=damping_td)
     integ = make_integrator(lumped, omega, H, frame=scenario.frame, backend=backend, device=device,
-                            dt=scenario.dt, safety=scenario.safety, damping=damping_td)
+                            dt=scenario.dt, safety=scenario.safety, damping=damping_td, dt_critical=dtc)
     dt = float(integ.dt)
     U0, V0 = initial_state(scenario, lumped, omega, H, damping_fd)
     integ.set_state(U0, V0)

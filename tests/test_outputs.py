@@ -449,3 +449,18 @@ def test_axis_cut_scenario(toy_path, tmp_path):
     ref = inst.measured_force(*inst.bridge_channels(resp.gauge_amplitudes(g, t), inst.bridge_layout(16)), gain)
     assert Qm[0] == pytest.approx(ref[0], rel=1e-12)
     assert np.abs(Qm - ref).max() < 1e-5 * ref.max()
+
+
+def test_axis_cut_dt_critical_is_the_cut_models(toy_path):
+    """cut_axis's dt_critical (with damping) equals what make_integrator finds for the returned cut model."""
+    from flexwheel.kernels.axis_cut import cut_axis
+
+    model = assemble_model(load_geometry(toy_path)).lumped()
+    damping = (10.0, 2e-9)
+    cut, radii, dtc = cut_axis(model, 150.0, 8, damping=damping)
+    again = kernels.make_integrator(cut, 150.0, 8, damping=damping).dt_critical
+    undamped = kernels.make_integrator(cut, 150.0, 8).dt_critical
+    assert radii and set(dtc) == set(again) == set(range(9))
+    for h in range(9):
+        assert dtc[h] == pytest.approx(again[h], rel=1e-6), h
+        assert dtc[h] < undamped[h]  # beta K v lowers the critical step
