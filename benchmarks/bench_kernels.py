@@ -118,20 +118,23 @@ def agreement(model, dtc, H, backend, device, n=256):
     return max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(*out))
 
 
-def use_warp_variant(variant: str, threads: int) -> None:
-    """Make backend 'warp' the fused step kernel (the product's) or the two-kernel candidate (``warp_split``)."""
+_PRODUCT: dict = {}
+
+
+def use_warp_variant(variant: str, threads: int | None = None) -> None:
+    """Point backend 'warp' at the fused step kernel (the product's) or the two-kernel candidate (``warp_split``),
+    at ``threads`` CUDA threads a block (a subclass; None: the class's own). The product class is never modified."""
     import flexwheel.kernels.warp_backend as wb
 
-    if not hasattr(wb, "Fused"):
-        wb.Fused = wb.WarpBackend
+    product = _PRODUCT.setdefault("fused", wb.WarpBackend)
     if variant == "split":
         sys.path.insert(0, str(Path(__file__).parent))
         from warp_split import SplitBackend
 
-        wb.WarpBackend = SplitBackend
+        base = SplitBackend
     else:
-        wb.WarpBackend = wb.Fused
-    wb.WarpBackend.threads = threads
+        base = product
+    wb.WarpBackend = base if threads is None else type(base.__name__, (base,), {"threads": threads})
 
 
 def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 128,

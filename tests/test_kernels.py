@@ -232,13 +232,14 @@ def test_benchmark_split_variant_matches_the_reference():
 
     import flexwheel.kernels.warp_backend as wb
 
+    product, threads = wb.WarpBackend, wb.WarpBackend.threads
     try:
         bench_kernels.use_warp_variant("split", 256)
-        assert wb.WarpBackend.__name__ == "SplitBackend"
+        assert wb.WarpBackend.__name__ == "SplitBackend" and wb.WarpBackend.threads == 256
         res = V.backend_agreement(V.VerifyConfig(), n_steps=40, backends=("warp",))
     finally:
-        bench_kernels.use_warp_variant("fused", 256)
-    assert wb.WarpBackend.__name__ == "WarpBackend"
+        bench_kernels.use_warp_variant("fused")
+    assert wb.WarpBackend is product and product.threads == threads
     assert len(res) == 2
     for key, err in res.items():
         assert err <= 1e-9, (key, err)
