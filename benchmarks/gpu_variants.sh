@@ -10,7 +10,7 @@ export PYTHONPATH=/tmp/fw:/tmp/site PYTHONUNBUFFERED=1
 rm -rf /tmp/fw && mkdir -p /tmp/fw && cp -r flexwheel /tmp/fw/ && for d in model kernels scenarios viz; do cp -r $d /tmp/fw/flexwheel/$d; done
 nvidia-smi --query-gpu=name,driver_version,clocks.max.sm --format=csv
 for vt in ${VARIANTS:-fused@128}; do
-  v=${vt%@*}; t=${vt#*@}
+  v=${vt%@*}; t=128; [[ $vt == *@* ]] && t=${vt#*@}
   echo "== $v threads $t"
   python3 benchmarks/bench_kernels.py run --mesh .bench/default.npz --device cuda --backends ${BACKENDS:-numpy,warp} \
     --H ${HS:-8,16,32} --out $OUT/${v}_$t.md --warp-threads $t --warp-variant $v 2>&1 \
