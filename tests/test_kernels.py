@@ -204,6 +204,20 @@ def test_node_blocks_hold_the_csr(vmodel, omega):
         node_blocks(replace(tab, c=bad))
 
 
+def test_bytes_per_step_are_the_arrays_the_step_streams(vmodel, omega):
+    """The counted bytes of a step equal the sizes of the node-block arrays read once, the state read and
+    written once, and the per-node mass, class and load-index arrays (int32 indices, float64 values)."""
+    from flexwheel.kernels.operators import NodeTables
+
+    tab = make_integrator(vmodel, omega, H)._tab
+    nt = NodeTables.of(tab)
+    state = 6 * tab.n_nodes * tab.nh * 8
+    expect = (nt.bptr.astype(np.int32).nbytes + nt.bcol.astype(np.int32).nbytes + nt.bval.nbytes + 4 * state
+              + nt.mass.nbytes + nt.cls.astype(np.int32).nbytes + nt.load_index.astype(np.int32).nbytes)
+    assert nt.bval.shape[1] == 12 and nt.bval.dtype == np.float64
+    assert tab.bytes_per_step() == expect
+
+
 def test_split6_holds_the_node_tables(vmodel, omega):
     """The (r, theta) 4x4 + z 2x2 split of the kick and displacement tables loses nothing; coupling is refused."""
     from flexwheel.kernels.operators import AXIAL, PAIR, split6
