@@ -236,6 +236,19 @@ def test_split6_holds_the_node_tables(vmodel, omega):
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_warp_cuda_step_kernel_runs_right_on_the_cpu(monkeypatch):
+    """The per-step launch of the CUDA path (step_kernel, 1-D launch, i = t / nh) run on Warp's CPU device agrees
+    with the NumPy reference, as the CPU block kernel does."""
+    import flexwheel.kernels.warp_backend as wb
+
+    monkeypatch.setattr(wb.WarpBackend, "_advance_cpu", lambda self, m: [self._launch(j) for j in range(m)])
+    res = V.backend_agreement(V.VerifyConfig(), n_steps=30, backends=("warp",))
+    assert len(res) == 2
+    for key, err in res.items():
+        assert err <= 1e-9, (key, err)
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_benchmark_split_variant_matches_the_reference():
     """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
     import sys
