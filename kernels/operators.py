@@ -168,7 +168,8 @@ def split6(Mx: np.ndarray) -> np.ndarray:
     rest[..., p[:, None], p] = 0.0
     rest[..., a[:, None], a] = 0.0
     if np.any(rest != 0.0):
-        raise KernelError("kernel tables: a per-node 6x6 table couples (r, theta) with z; the kernels assume they decouple")
+        raise KernelError("kernel tables: a per-node 6x6 table couples (r, theta) with z; the kernels assume "
+                          "they decouple")
     lead = Mx.shape[:-2]
     return np.concatenate([Mx[..., p[:, None], p].reshape(*lead, 16), Mx[..., a[:, None], a].reshape(*lead, 4)],
                           axis=-1)
@@ -352,9 +353,7 @@ class StepTables:
         (``node_blocks``: 12 float64 and one int32 column a block, int32 block pointers), the state uh and v
         read and written once, node masses, class and load indices."""
         N = self.n_nodes
-        rows = np.repeat(np.arange(3 * N, dtype=np.int64), np.diff(self.indptr)) // 3
-        n_blocks = len(np.unique(rows * N + self.indices // 3))
-        blocks = n_blocks * (4 + 8 * len(BLOCK_ENTRIES)) + 4 * (N + 1)
+        blocks = len(node_blocks(self)[1]) * (4 + 8 * len(BLOCK_ENTRIES)) + 4 * (N + 1)
         state = 4 * 3 * N * self.nh * 2 * 8
         return int(blocks + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
 

@@ -394,6 +394,7 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
         from flexwheel.kernels.axis_cut import cut_axis
 
         lumped, cut_radii, dtc = cut_axis(lumped, omega, H, frame=scenario.frame, damping=damping_td)
+    cut_radii = {str(h): r for h, r in cut_radii.items()}  # as written to the HDF5 and summary.json
     integ = make_integrator(lumped, omega, H, frame=scenario.frame, backend=backend, device=device,
                             dt=scenario.dt, safety=scenario.safety, damping=damping_td, dt_critical=dtc)
     dt = float(integ.dt)
@@ -417,7 +418,7 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     attrs = {"scenario": json.dumps(scenario.to_dict(), default=str), "scenario_name": scenario.name,
              "omega_rad_s": omega, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
              "dt_critical_per_harmonic_s": [float(integ.dt_critical[h]) for h in sorted(integ.dt_critical)],
-             "harmonics": H, "axis_cut_radii_m": json.dumps({str(h): r for h, r in cut_radii.items()}),
+             "harmonics": H, "axis_cut_radii_m": json.dumps(cut_radii),
              "frame": scenario.frame, "backend": backend, "device": device, "n_dofs": model.n,
              "steps_planned": n_steps, "output_every_steps": every, "gauges": gauges,
              "gauge_points": np.array(points), "gauge_contacts": g_contact, "contact_points": geo.contacts,
@@ -536,7 +537,7 @@ def _summary(out, scenario, model, omega, dt, integ, backend, device, steps, sam
                               "Qm_max_N": float(Qm[:, j].max()), "Qm_mean_N": float(Qm[:, j].mean())})
     return {"n_dofs": model.n, "harmonics": scenario.harmonics, "frame": scenario.frame, "omega_rad_s": omega,
             "backend": backend, "device": device, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
-            "axis_cut_radii_m": {str(h): r for h, r in cut_radii.items()}, "steps": steps, "t_end_s": float(integ.t),
+            "axis_cut_radii_m": cut_radii, "steps": steps, "t_end_s": float(integ.t),
             "samples": samples, "mesh_frames": frames,
             "setup_s": setup_s, "stepping_s": stepping_s, "steps_per_s": steps / stepping_s if stepping_s > 0 else 0.0,
             "wall_s": wallclock.perf_counter() - t0, "stop_reason": reason, "gauges": per_gauge}
