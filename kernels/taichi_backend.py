@@ -9,6 +9,11 @@ for another arch re-initialises it, which invalidates Taichi integrators made be
 flush-to-zero for the whole process (after it, float("5e-324") is 0.0): numbers below 2.2e-308 become 0 in
 every later computation of the process, NumPy's included; nothing here depends on them.
 
+A full block of BLOCK steps is one ``ti.graph`` run (BLOCK / UNROLL dispatches of that kernel, compiled once,
+the arrays bound by name at each run), so Python marshals a launch's 27 arguments once a block instead of once
+every UNROLL steps: that marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) held the CUDA
+step at 17-19 k steps/s whatever H, 0.21 ms every 4 steps (kernels_h100.md). Shorter blocks launch the kernel directly.
+
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
 inner loops serially too) and offers no user CUDA-graph capture, so unrolled top-level loops are the way to put
 several steps in one launch. Measured here (2-core CPU, 387-dof model, H = 3): UNROLL = 16 took 115 s to
@@ -139,6 +144,13 @@ def _make_kernel(unroll: int):
 _KERNELS: dict = {}
 
 
+def _symbol(name, value):
+    """The ti.graph argument standing for a kernel argument like ``value``."""
+    if isinstance(value, ti.Ndarray):
+        return ti.graph.Arg(ti.graph.ArgKind.NDARRAY, name, dtype=value.dtype, ndim=len(value.shape))
+    return ti.graph.Arg(ti.graph.ArgKind.SCALAR, name, dtype=ti.i32 if isinstance(value, int) else f64)
+
+
 def _kernel(unroll):
     if unroll not in _KERNELS:
         _KERNELS[unroll] = _make_kernel(unroll)
@@ -170,6 +182,7 @@ class TaichiBackend:
         self.flag = ti.ndarray(dtype=ti.i32, shape=(1,))
         self.cur = 0
         self.scalars = [float(tab.omega), float(tab.dt), float(tab.beta), int(tab.lagrangian), self.nq]
+        self.graph = None
 
     def set(self, uh, v):
         self.bufs[self.cur][0].from_numpy(self.nodes.inside(uh))
@@ -192,17 +205,35 @@ class TaichiBackend:
     def ok(self) -> bool:
         return int(self.flag.to_numpy()[0]) == 0
 
-    def _run(self, unroll, j0):
+    def _args(self):
+        """The kernel's arguments after j0, on the current buffers."""
         a, b = self.bufs[self.cur], self.bufs[1 - self.cur]
-        _kernel(unroll)(j0, self.tab.n_nodes, self.tab.nh, *self.const, a[0], a[1], b[0], b[1], *self.rest,
-                        self.forces, self.taus, self.fc0, *self.scalars, self.flag)
+        return [self.tab.n_nodes, self.tab.nh, *self.const, a[0], a[1], b[0], b[1], *self.rest, self.forces,
+                self.taus, self.fc0, *self.scalars, self.flag]
+
+    def _run(self, unroll, j0):
+        _kernel(unroll)(j0, *self._args())
         if unroll % 2:
             self.cur = 1 - self.cur
+
+    def _run_block(self):
+        """BLOCK steps as one run of a compiled ti.graph (UNROLL is even: it ends on the buffers it started from)."""
+        values = {f"x{q}": v for q, v in enumerate(self._args())}
+        if self.graph is None:
+            g = ti.graph.GraphBuilder()
+            args = [_symbol(name, v) for name, v in values.items()]
+            for j0 in range(0, BLOCK, UNROLL):
+                g.dispatch(_kernel(UNROLL), ti.graph.Arg(ti.graph.ArgKind.SCALAR, f"j{j0}", dtype=ti.i32), *args)
+            self.graph = g.compile()
+        self.graph.run({**values, **{f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}})
 
     def advance(self, forces, taus):
         m, f, t = padded_block(forces, taus, self.nq)
         self.forces.from_numpy(f)
         self.taus.from_numpy(t)
+        if m == BLOCK:
+            self._run_block()
+            return
         j = 0
         while m - j >= UNROLL:
             self._run(UNROLL, j)

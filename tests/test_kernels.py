@@ -248,6 +248,30 @@ def test_warp_cuda_step_kernel_runs_right_on_the_cpu(monkeypatch):
         assert err <= 1e-9, (key, err)
 
 
+@pytest.mark.skipif(not _have("taichi"), reason="taichi not installed")
+def test_taichi_graph_block_equals_direct_launches(vmodel, omega):
+    """A full block run as one compiled ti.graph gives the same state, bit for bit, as the same steps launched
+    one kernel call at a time; and the graph is what a full block uses."""
+    from flexwheel.kernels.integrator import BLOCK
+    from flexwheel.kernels.taichi_backend import UNROLL
+
+    rng = np.random.default_rng(5)
+    U, V_ = rng.standard_normal((2, H + 1, 2, vmodel.n)) * np.array([1e-6, 1e-3])[:, None, None, None]
+    F = rng.uniform(0.0, 1e5, (BLOCK, 2, 2))
+    out = []
+    for direct in (False, True):
+        it = make_integrator(vmodel, omega, H, backend="taichi")
+        it.set_state(U, V_, t=0.0)
+        if direct:
+            it._b._run_block = lambda b=it._b: [b._run(UNROLL, j) for j in range(0, BLOCK, UNROLL)]
+        it.step(BLOCK, F)
+        assert (it._b.graph is None) == direct
+        out.append(it.state())
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)
+    assert np.abs(out[0][0]).max() > 0
+
+
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_benchmark_split_variant_matches_the_reference():
     """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
