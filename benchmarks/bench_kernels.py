@@ -137,11 +137,29 @@ def use_warp_variant(variant: str, threads: int | None = None) -> None:
     wb.WarpBackend = base if threads is None else type(base.__name__, (base,), {"threads": threads})
 
 
+def use_taichi_launch(launch: str) -> None:
+    """'graph': the product's full block as one ti.graph run; 'direct': the same block launched UNROLL steps a
+    Python call (the path the graph replaced), for a same-run comparison."""
+    import flexwheel.kernels.taichi_backend as tb
+
+    product = _PRODUCT.setdefault("taichi", tb.TaichiBackend)
+    if launch == "graph":
+        tb.TaichiBackend = product
+    else:
+        def direct(self):
+            for j in range(0, tb.BLOCK, tb.UNROLL):
+                self._run(tb.UNROLL, j)
+
+        tb.TaichiBackend = type("DirectTaichiBackend", (product,), {"_run_block": direct})
+
+
 def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 128,
-        warp_variant: str = "fused") -> None:
+        warp_variant: str = "fused", taichi_launch: str = "graph") -> None:
     model, dtc = load_model(mesh)
     if "warp" in backends:
         use_warp_variant(warp_variant, warp_threads)
+    if "taichi" in backends:
+        use_taichi_launch(taichi_launch)
     try:
         bw = copy_bandwidth("cuda:0" if device == "cuda" else "cpu")
     except ImportError:
@@ -149,7 +167,8 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
     lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
              f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
-             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}", "",
+             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}; Taichi block launch: "
+             f"{taichi_launch}", "",
              "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy (256 steps at H=8, 16 else) |",
              "|---|---|---|---|---|---|---|---|---|"]
     rows = []
@@ -251,6 +270,8 @@ def main(argv=None) -> int:
     b.add_argument("--warp-threads", type=int, default=128, help="CUDA threads per block of the Warp step kernel")
     b.add_argument("--warp-variant", default="fused", choices=["fused", "split"],
                    help="fused: the product's kernel; split: the two-kernel candidate in benchmarks/warp_split.py")
+    b.add_argument("--taichi-launch", default="graph", choices=["graph", "direct"],
+                   help="graph: the product's (a block of steps as one ti.graph run); direct: a launch every UNROLL steps")
     c = sub.add_parser("axis-cut")
     c.add_argument("--size", type=float, default=None)
     c.add_argument("--H", type=int, default=32)
@@ -262,7 +283,7 @@ def main(argv=None) -> int:
         prepare(args.out, args.H)
     else:
         run(args.mesh, args.device, args.backends.split(","), [int(x) for x in args.H.split(",")], args.out,
-            args.warp_threads, args.warp_variant)
+            args.warp_threads, args.warp_variant, args.taichi_launch)
     return 0
 
 

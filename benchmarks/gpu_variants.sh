@@ -4,7 +4,8 @@
 # times each Warp step variant (fused = the product's kernel, split = benchmarks/warp_split.py) at THREADS a
 # block with the SciPy reference in the same run, from the mesh saved by `bench_kernels.py prepare`
 # (.bench/default.npz, carried); the full tables go to $OUT/all.tgz. flexwheel is copied to /tmp/fw as a
-# plain package (no install needed there). BACKENDS=numpy,taichi times Taichi CUDA instead (third part).
+# plain package (no install needed there). BACKENDS=numpy,taichi times Taichi CUDA instead (third part);
+# TLAUNCH=direct times Taichi's earlier launch path (a Python launch every UNROLL steps) instead of its ti.graph.
 set -o pipefail
 export PYTHONPATH=/tmp/fw:/tmp/site PYTHONUNBUFFERED=1
 rm -rf /tmp/fw && mkdir -p /tmp/fw && cp -r flexwheel /tmp/fw/ && for d in model kernels scenarios viz; do cp -r $d /tmp/fw/flexwheel/$d; done
@@ -13,7 +14,8 @@ for vt in ${VARIANTS:-fused@128}; do
   v=${vt%@*}; t=128; [[ $vt == *@* ]] && t=${vt#*@}
   echo "== $v threads $t"
   python3 benchmarks/bench_kernels.py run --mesh .bench/default.npz --device cuda --backends ${BACKENDS:-numpy,warp} \
-    --H ${HS:-8,16,32} --out $OUT/${v}_$t.md --warp-threads $t --warp-variant $v 2>&1 \
+    --H ${HS:-8,16,32} --out $OUT/${v}_$t.md --warp-threads $t --warp-variant $v --taichi-launch ${TLAUNCH:-graph} 2>&1 \
     | grep -E "^\| [0-9]+ \| (warp|taichi)|copy bandwidth|Error|error" | tail -4
 done
-cd $OUT && tar czf all.tgz *.md *.json 2>/dev/null && rm -f *.md *.json
+tag=${BACKENDS:-numpy,warp}${TLAUNCH:+_$TLAUNCH}
+cd $OUT && tar czf all_${tag//,/_}.tgz *.md *.json 2>/dev/null && rm -f *.md *.json
