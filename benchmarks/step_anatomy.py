@@ -169,9 +169,13 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     rows = []
     for name, make in parts.items():
         for tb in threads:
-            diff = float(np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max()) if name[0] in "sc" and \
-                name != "stream" else None
-            s = graph_time(make(tb), b.device, steps, reps)
+            try:
+                diff = float(np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max()) if name[0] in "sc" and \
+                    name != "stream" else None
+                s = graph_time(make(tb), b.device, steps, reps)
+            except RuntimeError as e:  # e.g. too many registers for this block size: reported, the sweep goes on
+                print(f"H={H} {name:>11} @{tb}: not run: {e}", flush=True)
+                continue
             rows.append(dict(H=H, part=name, threads=tb, us=s * 1e6, steps_per_s=1.0 / s, diff=diff))
             print(f"H={H} {name:>11} @{tb}: {s * 1e6:8.2f} us  diff vs step {diff}", flush=True)
     return rows, sizes
