@@ -11,14 +11,15 @@ every later computation of the process, NumPy's included; nothing here depends o
 
 A full block of BLOCK steps is one ``ti.graph`` run (BLOCK / UNROLL dispatches of that kernel, compiled once,
 the arrays bound by name at each run), so Python marshals a launch's 27 arguments once a block instead of once
-every UNROLL steps: that marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) held the CUDA
-step at 17-19 k steps/s whatever H, 0.21 ms every 4 steps (kernels_h100.md). Shorter blocks launch the kernel directly.
+every UNROLL steps. That marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) had held the CUDA
+step at 9-19 k steps/s whatever H, depending on the host; with the graph the H200 ran 27 / 27 / 17.6 k steps/s
+at H = 8 / 16 / 32, 1.9-3.0x the launch path in the same session (kernels_h100.md). Shorter blocks launch the
+kernel directly.
 
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
-inner loops serially too) and offers no user CUDA-graph capture, so unrolled top-level loops are the way to put
-several steps in one launch. Measured here (2-core CPU, 387-dof model, H = 3): UNROLL = 16 took 115 s to
-compile, UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s) (these with the earlier CSR-row
-kernel); on the H100 that kernel ran 6 200-14 000 steps/s on the default wheelset (kernels_h100.md).
+inner loops serially too) and offers no CUDA-graph capture of launches, so unrolled top-level loops put several
+steps in one kernel. Measured here (2-core CPU, 387-dof model, H = 3): UNROLL = 16 took 115 s to compile,
+UNROLL = 4 8.8 s (2 300 steps/s), UNROLL = 2 2.9 s (2 420 steps/s) (these with the earlier CSR-row kernel).
 """
 
 import numpy as np
