@@ -273,6 +273,26 @@ def test_taichi_graph_block_equals_direct_launches(vmodel, omega):
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_step_anatomy_variants_compute_the_step(vmodel):
+    """The register-capped and chunked copies of the step timed by benchmarks/step_anatomy.py give the product
+    kernel's state bit for bit (Warp CPU device), and its byte counts are the step's."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    import step_anatomy
+
+    dtc = make_integrator(vmodel, step_anatomy.OMEGA, H).dt_critical
+    rows, sizes = step_anatomy.anatomy(vmodel, dtc, H, caps=(64,), threads=(64,), chunks=(1, 3), device="cpu",
+                                       steps=2, reps=1)
+    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step r64", "chunked x1", "chunked x3"]
+    checked = [r for r in rows if r["diff"] is not None]
+    assert len(checked) == 4 and all(r["diff"] == 0.0 for r in checked)
+    tab = make_integrator(vmodel, step_anatomy.OMEGA, H, dt_critical=dtc)._tab
+    assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_benchmark_split_variant_matches_the_reference():
     """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
     import sys
