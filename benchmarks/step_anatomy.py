@@ -9,7 +9,8 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
 - ``force``: the elastic force alone (``node_force`` over the node blocks, written to a buffer): the gather of
   every neighbour's state plus the block values;
 - ``step``: the product's fused step; ``step rNN``: the same kernel compiled with at most NN registers a thread
-  (``wp.kernel(cuda_max_registers=NN)``); ``chunked xB``: the same step with B thread blocks an SM, each block
+  (``wp.kernel(cuda_max_registers=NN)``); ``step w2`` / ``step w1``: the force taking a node's blocks two / one
+  at a time (fewer registers, less in flight a thread); ``chunked xB``: the same step with B thread blocks an SM, each block
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); each at every block size asked.
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
@@ -32,7 +33,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
+    F, I, block_force, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -83,6 +84,54 @@ def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol
         f = f + tb
 
 
+@wp.func
+def node_force_w2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+    """``warp_backend.node_force`` taking a node's blocks two at a time instead of four."""
+    h2 = h * h
+    f = vec6d()
+    b = int(bptr[i])
+    e = int(bptr[i + 1])
+    while b + 1 < e:
+        f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x))
+        b = b + 2
+    if b < e:
+        f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
+    return f
+
+
+@wp.func
+def node_force_w1(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+    """``warp_backend.node_force`` taking a node's blocks one at a time."""
+    h2 = h * h
+    f = vec6d()
+    for b in range(bptr[i], bptr[i + 1]):
+        f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
+    return f
+
+
+def with_force(force):
+    """The product's step kernel with another node-force function (same update, same arithmetic order within a
+    block; the sum over blocks is grouped differently, so results agree to rounding, not bit for bit)."""
+
+    def kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
+               cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+               omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
+        t = wp.tid()
+        i = t / nh
+        k = t - nh * i
+        h = hval[k]
+        f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
+        if beta > wp.float64(0.0):
+            f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
+        node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+                    load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+
+    return wp.kernel(kernel, module="unique")
+
+
+WIDTHS = {"w2": node_force_w2, "w1": node_force_w1}
+
+
 def capped(nregs: int):
     """The product's step kernel compiled with at most nregs registers a thread."""
     return wp.kernel(step_kernel.func, cuda_max_registers=nregs, module="unique")
@@ -109,7 +158,8 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
     return float(np.median(times)) / steps
 
 
-def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20) -> tuple[list[dict], dict]:
+def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
+            parts_alone=True) -> tuple[list[dict], dict]:
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
     it = make_integrator(model, OMEGA, H, backend="warp", device=device, dt=dt, dt_critical=dtc)
     rng = np.random.default_rng(1)
@@ -143,7 +193,11 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
             return launch
         return make
 
+    if not parts_alone:  # only the step and its variants (fewer modules to compile on the card)
+        parts = {}
     parts["step"] = stepper(step_kernel)
+    for w in widths:
+        parts[f"step {w}"] = stepper(with_force(WIDTHS[w]))
     for r in caps:
         parts[f"step r{r}"] = stepper(capped(r))
     sms = b.device.sm_count if b.device.is_cuda else 1
@@ -189,6 +243,8 @@ def main(argv=None) -> int:
     p.add_argument("--caps", default="64,72,80", help="register caps of the step copies ('' for none)")
     p.add_argument("--threads", default="128", help="CUDA threads a block, comma-separated")
     p.add_argument("--chunks", default="", help="chunked step: thread blocks an SM, comma-separated (e.g. 1,5)")
+    p.add_argument("--steps-only", action="store_true", help="leave out stream, update and force")
+    p.add_argument("--widths", default="", help="steps whose force takes blocks w2 (two) or w1 (one) at a time")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--steps", type=int, default=STEPS, help="launches a graph")
@@ -204,6 +260,7 @@ def main(argv=None) -> int:
     caps = [int(x) for x in a.caps.split(",") if x]
     threads = [int(x) for x in a.threads.split(",")]
     chunks = [int(x) for x in a.chunks.split(",") if x]
+    widths = [x for x in a.widths.split(",") if x]
     bw = copy_bandwidth("cuda:0" if a.device == "cuda" else "cpu")
     dev = wp.get_device("cuda:0" if a.device == "cuda" else "cpu")
     lines = [f"# Anatomy of the Warp CUDA step, default wheelset ({model.n} dofs), 300 km/h", "",
@@ -213,7 +270,7 @@ def main(argv=None) -> int:
              "|---|---|---|---|---|---|---|---|"]
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
-        r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps)
+        r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only)
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]

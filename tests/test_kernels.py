@@ -275,7 +275,8 @@ def test_taichi_graph_block_equals_direct_launches(vmodel, omega):
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_step_anatomy_variants_compute_the_step(vmodel):
     """The register-capped and chunked copies of the step timed by benchmarks/step_anatomy.py give the product
-    kernel's state bit for bit (Warp CPU device), and its byte counts are the step's."""
+    kernel's state bit for bit, the narrower force loops to rounding (Warp CPU device); its byte counts are the
+    step's."""
     import sys
     from pathlib import Path
 
@@ -284,10 +285,12 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
 
     dtc = make_integrator(vmodel, step_anatomy.OMEGA, H).dt_critical
     rows, sizes = step_anatomy.anatomy(vmodel, dtc, H, caps=(64,), threads=(64,), chunks=(1, 3), device="cpu",
-                                       steps=2, reps=1)
-    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step r64", "chunked x1", "chunked x3"]
-    checked = [r for r in rows if r["diff"] is not None]
-    assert len(checked) == 4 and all(r["diff"] == 0.0 for r in checked)
+                                       steps=2, reps=1, widths=("w2", "w1"))
+    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step w2", "step w1", "step r64",
+                                         "chunked x1", "chunked x3"]
+    diff = {r["part"]: r["diff"] for r in rows if r["diff"] is not None}
+    assert len(diff) == 6 and diff["step r64"] == diff["chunked x1"] == diff["chunked x3"] == 0.0
+    assert diff["step w2"] < 1e-14 and diff["step w1"] < 1e-14  # the sum over blocks grouped otherwise
     tab = make_integrator(vmodel, step_anatomy.OMEGA, H, dt_critical=dtc)._tab
     assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
 
