@@ -225,8 +225,8 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     for name, make in parts.items():
         for tb in threads:
             try:
-                diff = float(np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max()) if name[0] in "sc" and \
-                    name != "stream" else None
+                diff = None if name in ("stream", "update", "force") else float(
+                    np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max())
                 s = graph_time(make(tb), b.device, steps, reps)
             except RuntimeError as e:  # e.g. too many registers for this block size: reported, the sweep goes on
                 print(f"H={H} {name:>11} @{tb}: not run: {e}", flush=True)
