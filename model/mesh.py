@@ -114,6 +114,63 @@ def mesh_geometry(geo: Geometry) -> Mesh:
     return Mesh(nodes, conn, geo.order)
 
 
+MESH_ARRAYS = ("nodes", "elements", "order")
+
+
+def save_mesh(mesh: Mesh, path) -> None:
+    """Write a mesh as .npz: nodes (n, 2) (r, z) in m, elements (m, 3 | 6) in gmsh node order, order (1 | 2)."""
+    np.savez(path, nodes=mesh.nodes, elements=mesh.elements, order=mesh.order)
+
+
+def load_mesh(path, geo: Geometry | None = None, where: str = "mesh") -> Mesh:
+    """Read and check a mesh in ``save_mesh``'s layout (from flexwheel or any other mesher); errors name
+    ``where``. With ``geo``: the mesh must be of that geometry (its element order, and a node at every region
+    corner, contact and gauge point, as gmsh's embedded points give), so nothing is located on a stranger mesh."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            d = {k: f[k] for k in f.files}
+    except (OSError, ValueError) as e:
+        raise GeometryError(f"{where}: cannot read {str(path)!r} as .npz ({e})") from None
+    missing = [k for k in MESH_ARRAYS if k not in d]
+    if missing:
+        raise GeometryError(f"{where}: {str(path)!r} lacks the arrays {missing} (it needs {list(MESH_ARRAYS)})")
+    order, nodes, elements = d["order"], d["nodes"], d["elements"]
+    if order.shape != () or order.dtype.kind not in "iu" or int(order) not in (1, 2):
+        raise GeometryError(f"{where}: order must be 1 (T3) or 2 (T6), got {order!r}")
+    order = int(order)
+    if nodes.ndim != 2 or nodes.shape[1] != 2 or len(nodes) < 3 or nodes.dtype.kind != "f":
+        raise GeometryError(f"{where}: nodes must be a float (n >= 3, 2) array of (r, z), got {nodes.dtype} "
+                            f"{nodes.shape}")
+    if not np.isfinite(nodes).all() or (nodes[:, 0] < 0).any():
+        raise GeometryError(f"{where}: nodes must be finite with r >= 0 (the axis is r = 0)")
+    cols = 3 if order == 1 else 6
+    if elements.ndim != 2 or elements.shape[1] != cols or len(elements) == 0 or elements.dtype.kind not in "iu":
+        raise GeometryError(f"{where}: elements must be an integer (m >= 1, {cols}) array for order {order}, got "
+                            f"{elements.dtype} {elements.shape}")
+    if elements.min() < 0 or elements.max() >= len(nodes):
+        raise GeometryError(f"{where}: elements refer to nodes outside 0..{len(nodes) - 1}")
+    if len(np.unique(elements)) != len(nodes):
+        raise GeometryError(f"{where}: {len(nodes) - len(np.unique(elements))} nodes belong to no element")
+    p = nodes[elements[:, :3]]
+    area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+    bad = np.flatnonzero(area2 <= 0)
+    if bad.size:
+        raise GeometryError(f"{where}: {bad.size} elements are clockwise or degenerate in (r, z), the first is "
+                            f"element {bad[0]}; corners must run counter-clockwise")
+    mesh = Mesh(nodes.astype(float), elements.astype(np.int64), order)
+    if geo is not None:
+        if order != geo.order:
+            raise GeometryError(f"{where}: the mesh has order {order}, the geometry {geo.name!r} order {geo.order}")
+        tol = 1e-6 * geo.scale
+        for kind, pts in (("region corner", np.vstack([r.polygon for r in geo.regions])), ("contact", geo.contacts),
+                          ("gauge", geo.gauges)):
+            for q in pts:
+                if np.hypot(*(nodes - q).T).min() > tol:
+                    raise GeometryError(f"{where}: no node at the {kind} ({q[0]:g}, {q[1]:g}) m of the geometry "
+                                        f"{geo.name!r}: the mesh is of another geometry")
+    return mesh
+
+
 def constrained_dofs(geo: Geometry, mesh: Mesh) -> np.ndarray:
     """Global dof indices (3*node + component) fixed by the geometry's constraints, for all harmonics."""
     tol = 1e-6 * geo.scale

@@ -83,6 +83,15 @@ def scenario_geometry(scenario: Scenario):
     return geo if scenario.mesh_size is None else geo.with_mesh(size=scenario.mesh_size)
 
 
+def scenario_mesh(scenario: Scenario, geo):
+    """The scenario's saved mesh, checked against its geometry (errors name ``model.mesh``); None: gmsh meshes."""
+    if scenario.mesh is None:
+        return None
+    from flexwheel.model.mesh import load_mesh
+
+    return load_mesh(scenario.mesh, geo, "model.mesh")
+
+
 def check_against_geometry(scenario: Scenario, geo) -> list[int]:
     """Loads, gauges and speed that the geometry can carry (before meshing); returns the gauge indices."""
     if scenario.harmonics < 1:
@@ -378,7 +387,7 @@ def run_scenario(scenario: Scenario, backend: str | None = None, device: str | N
     H = scenario.harmonics
     geo = scenario_geometry(scenario)
     gauges = check_against_geometry(scenario, geo)
-    model = assemble_model(geo)
+    model = assemble_model(geo, scenario_mesh(scenario, geo))
     nc = len(geo.contacts)
     omega = scenario.omega(geo.rolling_radius)
     t_end = scenario.duration(omega)

@@ -9,7 +9,9 @@ Hz, degrees and seconds; inside, SI (rad/s, rad).
 File layout (every table but [[load]] optional; see scenarios/*.toml)::
 
     name = "sine_20hz_150kmh"
-    [model]       geometry = "default" | "path.toml" (relative to the scenario file); mesh_size (m); harmonics (H)
+    [model]       geometry = "default" | "path.toml" (relative to the scenario file); mesh_size (m) |
+                  mesh = "path.npz" (a saved mesh of that geometry, ``flexwheel geometry --save-mesh``; no gmsh
+                  needed); harmonics (H)
     [motion]      speed_kmh | omega_rad_s;  duration_s | revolutions
     [integration] frame = "lagrangian" | "eulerian"; dt (s); safety; initial = "zero" | "static" | "steady";
                   axis_cut = true | false (``kernels.axis_cut``: high harmonics clamped near the axis so
@@ -86,6 +88,7 @@ class Scenario:
     name: str
     geometry: str = "default"  # "default" or a path to a geometry TOML
     mesh_size: float | None = None
+    mesh: str | None = None  # path to a saved mesh (.npz) of the geometry
     harmonics: int = 4
     speed_kmh: float | None = None
     omega_rad_s: float | None = None
@@ -306,7 +309,7 @@ def scenario_from_dict(d: dict, name: str = "scenario", base: Path | None = None
         raise ScenarioError(f"description: expected a string, got {d['description']!r}")
     kw: dict = {"name": nm, "source": source}
 
-    m = _keys(d.get("model", {}), {"geometry", "mesh_size", "harmonics"}, set(), "model")
+    m = _keys(d.get("model", {}), {"geometry", "mesh_size", "mesh", "harmonics"}, set(), "model")
     if "geometry" in m:
         g = m["geometry"]
         if not isinstance(g, str) or not g:
@@ -320,6 +323,16 @@ def scenario_from_dict(d: dict, name: str = "scenario", base: Path | None = None
         kw["geometry"] = g
     if "mesh_size" in m:
         kw["mesh_size"] = _num(m["mesh_size"], "model.mesh_size", 0.0, True)
+    if "mesh" in m:
+        if "mesh_size" in m:
+            raise ScenarioError("model.mesh: a saved mesh has its own element size; give mesh or mesh_size, not both")
+        if not isinstance(m["mesh"], str) or not m["mesh"]:
+            raise ScenarioError(f"model.mesh: expected a path to a saved mesh (.npz), got {m['mesh']!r}")
+        p = Path(m["mesh"]).expanduser()
+        p = p if p.is_absolute() or base is None else base / p
+        if not p.is_file():
+            raise ScenarioError(f"model.mesh: file {str(p)!r} does not exist")
+        kw["mesh"] = str(p)
     if "harmonics" in m:
         kw["harmonics"] = _int(m["harmonics"], "model.harmonics", 0)
 

@@ -94,3 +94,62 @@ def test_console_script_help(sub):
     for opt in {"geometry": ["--write", "--force", "--png"],
                 "campbell": ["--speeds-kmh", "--harmonics", "--fmax", "--prestress", "--eulerian", "--png", "--json"]}[sub]:
         assert opt in out.stdout
+
+
+def test_saved_mesh_loads_back_and_assembles_the_same_model(tmp_path, capsys):
+    """flexwheel geometry --save-mesh writes the mesh gmsh made; load_mesh gives it back exactly and the
+    model assembled on it equals the one assembled on a fresh mesh."""
+    from flexwheel.model.mesh import load_mesh
+    from flexwheel.model.system import assemble_model
+
+    out = tmp_path / "m.npz"
+    assert main(["geometry", "--mesh-size", "0.05", "--save-mesh", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    geo = default_geometry().with_mesh(size=0.05)
+    fresh = mesh_geometry(geo)
+    mesh = load_mesh(out, geo)
+    assert np.array_equal(mesh.nodes, fresh.nodes) and np.array_equal(mesh.elements, fresh.elements)
+    assert mesh.order == fresh.order
+    a, b = assemble_model(geo, mesh), assemble_model(geo)
+    for name in ("M", "G", "B"):
+        assert abs(getattr(a, name) - getattr(b, name)).max() == 0.0
+    assert load_mesh(out, default_geometry()).n_nodes == mesh.n_nodes  # any mesh size of the same body
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.pop("order"), r"lacks the arrays \['order'\]"),
+    (lambda d: d.update(order=np.int64(3)), "order must be 1 .T3. or 2 .T6."),
+    (lambda d: d.update(nodes=d["nodes"][:, :1]), r"nodes must be a float \(n >= 3, 2\) array"),
+    (lambda d: d.update(nodes=d["nodes"] * np.array([-1.0, 1.0])), "r >= 0"),
+    (lambda d: d.update(elements=d["elements"][:, :3]), r"integer \(m >= 1, 6\) array for order 2"),
+    (lambda d: d.update(elements=d["elements"] + len(d["nodes"])), "elements refer to nodes outside"),
+    (lambda d: d.update(elements=d["elements"][:, [0, 2, 1, 5, 4, 3]]), "clockwise or degenerate"),
+    (lambda d: d.update(nodes=np.vstack([d["nodes"], [[0.1, 0.1]]])), "1 nodes belong to no element"),
+])
+def test_bad_mesh_files_are_named(tmp_path, change, message):
+    from flexwheel.model.geometry import GeometryError
+    from flexwheel.model.mesh import load_mesh, save_mesh
+
+    mesh = mesh_geometry(default_geometry().with_mesh(size=0.05))
+    save_mesh(mesh, tmp_path / "good.npz")
+    with np.load(tmp_path / "good.npz") as f:
+        d = {k: f[k] for k in f.files}
+    change(d)
+    np.savez(tmp_path / "bad.npz", **d)
+    with pytest.raises(GeometryError, match=f"model.mesh: .*{message}"):
+        load_mesh(tmp_path / "bad.npz", where="model.mesh")
+    (tmp_path / "junk.npz").write_text("not a zip")
+    with pytest.raises(GeometryError, match="model.mesh: cannot read"):
+        load_mesh(tmp_path / "junk.npz", where="model.mesh")
+
+
+def test_a_mesh_of_another_geometry_is_refused(tmp_path):
+    from flexwheel.kernels.verify_geometry import verification_geometry
+    from flexwheel.model.geometry import GeometryError
+    from flexwheel.model.mesh import load_mesh, save_mesh
+
+    save_mesh(mesh_geometry(default_geometry().with_mesh(size=0.05)), tmp_path / "m.npz")
+    with pytest.raises(GeometryError, match=r"mesh: no node at the region corner .* 'verification-wheelset'"):
+        load_mesh(tmp_path / "m.npz", verification_geometry())
+    with pytest.raises(GeometryError, match="the mesh has order 2, the geometry 'default-wheelset' order 1"):
+        load_mesh(tmp_path / "m.npz", default_geometry().with_mesh(order=1))

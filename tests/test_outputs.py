@@ -14,7 +14,7 @@ import pytest
 
 import flexwheel.kernels as kernels
 from flexwheel.model import instrumentation as inst
-from flexwheel.model.geometry import load_geometry
+from flexwheel.model.geometry import default_geometry, load_geometry
 from flexwheel.model.response import Tone, harmonic_response
 from flexwheel.model.system import assemble_model
 from flexwheel.scenarios import run as runmod
@@ -421,6 +421,31 @@ show_rotation = true
     monkeypatch.setenv("DISPLAY", ":0")
     cmd = viewer_command(tmp_path / "out" / "recording.rrd")
     assert cmd[0].endswith("rerun") and cmd[1].endswith("recording.rrd")
+
+
+def test_scenario_on_a_saved_mesh_runs_the_same(toy_path, tmp_path):
+    """[model] mesh = a saved mesh of the geometry: the run needs no gmsh and gives the gmsh-meshed run's
+    results exactly; a mesh of another geometry is refused (model.mesh) before the run starts."""
+    from flexwheel.model.geometry import GeometryError
+    from flexwheel.model.mesh import mesh_geometry, save_mesh
+
+    save_mesh(mesh_geometry(load_geometry(toy_path)), tmp_path / "toy.npz")
+    kw = dict(outputs__mesh_every=0, outputs__rerun=False, motion__duration_s=1.0e-4)
+    r0 = run_scenario(scenario(toy_path, **kw), out_dir=tmp_path / "gmsh", progress=False)
+    saved = scenario(toy_path, **kw, model__mesh=str(tmp_path / "toy.npz"))
+    mp = pytest.MonkeyPatch()
+    mp.setattr("flexwheel.model.system.mesh_geometry", lambda geo: pytest.fail("meshed although a mesh was given"))
+    try:
+        r1 = run_scenario(saved, out_dir=tmp_path / "saved", progress=False)
+    finally:
+        mp.undo()
+    with h5py.File(r0.results) as a, h5py.File(r1.results) as b:
+        assert np.array_equal(a["bridge/Qm"][:], b["bridge/Qm"][:]) and len(a["time"]) > 2
+    save_mesh(mesh_geometry(default_geometry().with_mesh(size=0.05)), tmp_path / "other.npz")
+    with pytest.raises(GeometryError, match="model.mesh: no node at the region corner"):
+        run_scenario(scenario(toy_path, **kw, model__mesh=str(tmp_path / "other.npz")), out_dir=tmp_path / "x",
+                     progress=False)
+    assert not (tmp_path / "x").exists()
 
 
 def test_axis_cut_scenario(toy_path, tmp_path):

@@ -72,6 +72,23 @@ def test_stochastic_rms_sets_the_psd_level():
     assert math.sqrt(q.variance) == pytest.approx(1e4, rel=1e-9)
 
 
+def test_mesh_file_field(tmp_path):
+    """model.mesh: a path relative to the scenario file; a missing file, a non-string, or mesh with mesh_size
+    are named before any work."""
+    np.savez(tmp_path / "m.npz", nodes=np.zeros((3, 2)), elements=np.zeros((1, 6), int), order=2)
+    d = with_("model.mesh_size", None)
+    d["model"]["mesh"] = "m.npz"
+    assert scenario_from_dict(copy.deepcopy(d), base=tmp_path).mesh == str(tmp_path / "m.npz")
+    d["model"]["mesh"] = "nowhere.npz"
+    with pytest.raises(ScenarioError, match="model.mesh: file .*nowhere.npz.* does not exist"):
+        scenario_from_dict(copy.deepcopy(d), base=tmp_path)
+    d["model"]["mesh"] = 5
+    with pytest.raises(ScenarioError, match="model.mesh: expected a path to a saved mesh"):
+        scenario_from_dict(copy.deepcopy(d), base=tmp_path)
+    with pytest.raises(ScenarioError, match="model.mesh: a saved mesh has its own element size"):
+        scenario_from_dict(with_("model.mesh", "m.npz"), base=tmp_path)
+
+
 def test_relative_geometry_path(tmp_path):
     from flexwheel.model.geometry import default_template
 

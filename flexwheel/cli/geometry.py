@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-HELP = "write the default geometry as a commented TOML template, or mesh a geometry, summarise and draw it"
+HELP = "write the default geometry as a commented TOML template, or mesh a geometry, summarise, draw and save it"
 
 
 def add_arguments(p) -> None:
@@ -13,6 +13,9 @@ def add_arguments(p) -> None:
     p.add_argument("--write", metavar="FILE", help="write the default wheelset as a commented template to FILE")
     p.add_argument("--force", action="store_true", help="with --write: overwrite an existing file")
     p.add_argument("--png", metavar="OUT", help="draw the mesh with constraints, contacts and gauges marked")
+    p.add_argument("--mesh-size", type=float, metavar="M", help="global element size (m) instead of the geometry's")
+    p.add_argument("--save-mesh", metavar="OUT.npz",
+                   help="save the mesh (a scenario's [model] mesh = \"OUT.npz\" then needs no gmsh)")
 
 
 def body_mass(mesh, rho: float) -> float:
@@ -47,7 +50,7 @@ def write_template(path: str, force: bool) -> None:
 
 def run(args) -> int:
     from flexwheel.model.geometry import default_geometry, load_geometry
-    from flexwheel.model.mesh import constrained_dofs, mesh_geometry
+    from flexwheel.model.mesh import constrained_dofs, mesh_geometry, save_mesh
 
     if args.write:
         write_template(args.write, args.force)
@@ -55,9 +58,14 @@ def run(args) -> int:
         if not args.png and not args.file:
             return 0
     geo = load_geometry(args.file) if args.file else default_geometry()
+    if args.mesh_size is not None:
+        geo = geo.with_mesh(size=args.mesh_size)
     mesh = mesh_geometry(geo)
     fixed = constrained_dofs(geo, mesh)
     print(summary(geo, mesh, fixed))
+    if args.save_mesh:
+        save_mesh(mesh, args.save_mesh)
+        print(f"wrote {args.save_mesh}")
     if args.png:
         from flexwheel.viz.mesh import plot_mesh
 
