@@ -114,6 +114,9 @@ def test_saved_mesh_loads_back_and_assembles_the_same_model(tmp_path, capsys):
     for name in ("M", "G", "B"):
         assert abs(getattr(a, name) - getattr(b, name)).max() == 0.0
     assert load_mesh(out, default_geometry()).n_nodes == mesh.n_nodes  # any mesh size of the same body
+    assert main(["geometry", "--mesh-size", "0", "--save-mesh", str(tmp_path / "x.npz")]) == 2
+    assert "--mesh-size: element size must be > 0 m, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()
 
 
 @pytest.mark.parametrize("change, message", [

@@ -49,7 +49,7 @@ def write_template(path: str, force: bool) -> None:
 
 
 def run(args) -> int:
-    from flexwheel.model.geometry import default_geometry, load_geometry
+    from flexwheel.model.geometry import GeometryError, default_geometry, load_geometry
     from flexwheel.model.mesh import constrained_dofs, mesh_geometry, save_mesh
 
     if args.write:
@@ -59,6 +59,8 @@ def run(args) -> int:
             return 0
     geo = load_geometry(args.file) if args.file else default_geometry()
     if args.mesh_size is not None:
+        if not args.mesh_size > 0:
+            raise GeometryError(f"--mesh-size: element size must be > 0 m, got {args.mesh_size:g}")
         geo = geo.with_mesh(size=args.mesh_size)
     mesh = mesh_geometry(geo)
     fixed = constrained_dofs(geo, mesh)
