@@ -44,6 +44,12 @@ class Mesh:
         return uniq[counts == 1]
 
 
+def corner_area2(nodes: np.ndarray, elements: np.ndarray) -> np.ndarray:
+    """Twice the signed (r, z) area of each element's corner triangle: > 0 counter-clockwise."""
+    p = nodes[elements[:, :3]]
+    return (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+
+
 def mesh_geometry(geo: Geometry) -> Mesh:
     """Mesh a validated geometry with gmsh (OpenCASCADE kernel)."""
     import gmsh
@@ -105,9 +111,7 @@ def mesh_geometry(geo: Geometry) -> Mesh:
     nodes[np.abs(nodes[:, 0]) < 1e-12 * geo.scale, 0] = 0.0  # exactly on the axis
     conn = renum[conn]
     # orient every element counter-clockwise in (r, z)
-    p = nodes[conn[:, :3]]
-    area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
-    flip = area2 < 0
+    flip = corner_area2(nodes, conn) < 0
     if flip.any():
         perm = [0, 2, 1] if geo.order == 1 else [0, 2, 1, 5, 4, 3]
         conn[flip] = conn[flip][:, perm]
@@ -151,9 +155,7 @@ def load_mesh(path, geo: Geometry | None = None, where: str = "mesh") -> Mesh:
         raise GeometryError(f"{where}: elements refer to nodes outside 0..{len(nodes) - 1}")
     if len(np.unique(elements)) != len(nodes):
         raise GeometryError(f"{where}: {len(nodes) - len(np.unique(elements))} nodes belong to no element")
-    p = nodes[elements[:, :3]]
-    area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
-    bad = np.flatnonzero(area2 <= 0)
+    bad = np.flatnonzero(corner_area2(nodes, elements) <= 0)
     if bad.size:
         raise GeometryError(f"{where}: {bad.size} elements are clockwise or degenerate in (r, z), the first is "
                             f"element {bad[0]}; corners must run counter-clockwise")
