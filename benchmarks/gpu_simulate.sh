@@ -10,8 +10,7 @@
 # DEVICE=cpu and CASES="coarse" change what runs (DEVICE=cpu BACKEND=warp CASES=coarse OUT=/tmp/x checks the
 # script here).
 set -eo pipefail
-export PYTHONPATH=/tmp/fw:${PYTHONPATH:-/tmp/site} PYTHONUNBUFFERED=1
-rm -rf /tmp/fw && mkdir -p /tmp/fw && cp -r flexwheel /tmp/fw/ && for d in model kernels scenarios viz; do cp -r $d /tmp/fw/flexwheel/$d; done
+source benchmarks/gpu_package.sh
 mkdir -p "$OUT"
 for case in ${CASES:-coarse full}; do
   python3 - "$case" "$PWD/.bench/default_$case.npz" "$OUT/$case.toml" <<'EOF'

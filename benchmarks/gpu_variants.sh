@@ -3,12 +3,11 @@
 #   VARIANTS="fused@128 fused@256 split@128" bash benchmarks/gpu_variants.sh
 # times each Warp step variant (fused = the product's kernel, split = benchmarks/warp_split.py) at THREADS a
 # block with the SciPy reference in the same run, from the mesh saved by `bench_kernels.py prepare`
-# (.bench/default.npz, carried); the full tables go to $OUT/all.tgz. flexwheel is copied to /tmp/fw as a
-# plain package (no install needed there). BACKENDS=numpy,taichi times Taichi CUDA instead (third part);
+# (.bench/default.npz, carried); the full tables go to $OUT/all_<backends>.tgz. flexwheel is copied to /tmp/fw
+# as a plain package (benchmarks/gpu_package.sh). BACKENDS=numpy,taichi times Taichi CUDA instead (third part);
 # TLAUNCH=direct times Taichi's earlier launch path (a Python launch every UNROLL steps) instead of its ti.graph.
 set -o pipefail
-export PYTHONPATH=/tmp/fw:/tmp/site PYTHONUNBUFFERED=1
-rm -rf /tmp/fw && mkdir -p /tmp/fw && cp -r flexwheel /tmp/fw/ && for d in model kernels scenarios viz; do cp -r $d /tmp/fw/flexwheel/$d; done
+source benchmarks/gpu_package.sh
 nvidia-smi --query-gpu=name,driver_version,clocks.max.sm --format=csv
 for vt in ${VARIANTS:-fused@128}; do
   v=${vt%@*}; t=128; [[ $vt == *@* ]] && t=${vt#*@}

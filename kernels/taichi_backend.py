@@ -143,6 +143,7 @@ def _make_kernel(unroll: int):
 
 
 _KERNELS: dict = {}
+_BLOCK_STARTS = {f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}  # a block's dispatches: graph argument -> first step
 
 
 def _symbol(name, value):
@@ -223,10 +224,10 @@ class TaichiBackend:
         if self.graph is None:
             g = ti.graph.GraphBuilder()
             args = [_symbol(name, v) for name, v in values.items()]
-            for j0 in range(0, BLOCK, UNROLL):
-                g.dispatch(_kernel(UNROLL), ti.graph.Arg(ti.graph.ArgKind.SCALAR, f"j{j0}", dtype=ti.i32), *args)
+            for j0 in _BLOCK_STARTS:
+                g.dispatch(_kernel(UNROLL), ti.graph.Arg(ti.graph.ArgKind.SCALAR, j0, dtype=ti.i32), *args)
             self.graph = g.compile()
-        self.graph.run({**values, **{f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}})
+        self.graph.run({**values, **_BLOCK_STARTS})
 
     def advance(self, forces, taus):
         m, f, t = padded_block(forces, taus, self.nq)

@@ -153,8 +153,9 @@ def load_mesh(path, geo: Geometry | None = None, where: str = "mesh") -> Mesh:
                             f"{elements.dtype} {elements.shape}")
     if elements.min() < 0 or elements.max() >= len(nodes):
         raise GeometryError(f"{where}: elements refer to nodes outside 0..{len(nodes) - 1}")
-    if len(np.unique(elements)) != len(nodes):
-        raise GeometryError(f"{where}: {len(nodes) - len(np.unique(elements))} nodes belong to no element")
+    unused = len(nodes) - len(np.unique(elements))
+    if unused:
+        raise GeometryError(f"{where}: {unused} nodes belong to no element")
     bad = np.flatnonzero(corner_area2(nodes, elements) <= 0)
     if bad.size:
         raise GeometryError(f"{where}: {bad.size} elements are clockwise or degenerate in (r, z), the first is "
