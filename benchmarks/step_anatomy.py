@@ -34,7 +34,7 @@ import warp as wp
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
-from flexwheel.kernels import make_integrator  # noqa: E402
+from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
     F, I, block_force, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
 
@@ -250,6 +250,8 @@ def main(argv=None) -> int:
     p.add_argument("--widths", default="", help="steps whose force takes blocks w2 (two) or w1 (one) at a time")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
+    p.add_argument("--window", type=int, default=None,
+                   help="node-order window (operators.NODE_WINDOW; 1 = plain reverse Cuthill-McKee)")
     p.add_argument("--steps", type=int, default=STEPS, help="launches a graph")
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--out")
@@ -259,6 +261,8 @@ def main(argv=None) -> int:
     if a.device == "cuda" and not wp.is_cuda_available():
         print("step_anatomy: no CUDA device (use --device cpu to check the kernels run)", file=sys.stderr)
         return 2
+    if a.window is not None:
+        operators.NODE_WINDOW = a.window
     model, dtc = load_model(a.mesh)
     caps = [int(x) for x in a.caps.split(",") if x]
     threads = [int(x) for x in a.threads.split(",")]
@@ -267,6 +271,7 @@ def main(argv=None) -> int:
     bw = copy_bandwidth("cuda:0" if a.device == "cuda" else "cpu")
     dev = wp.get_device("cuda:0" if a.device == "cuda" else "cpu")
     lines = [f"# Anatomy of the Warp CUDA step, default wheelset ({model.n} dofs), 300 km/h", "",
+             f"node-order window: {operators.NODE_WINDOW}", "",
              f"device: {dev.name}, {dev.sm_count} SMs; copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
              f"graphs of {STEPS} launches; times are per launch (one step)", "",
              "| H | part | threads | us | GB/s of its counted bytes | % of copy | GB/s gathered | diff vs step |",

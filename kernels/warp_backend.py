@@ -31,27 +31,55 @@ I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
 
 
+# Reads and writes of the flat, contiguous arrays of the hot loop. Warp's own indexing wraps a negative index and
+# multiplies by the array's run-time stride at every access (6 integer instructions a load, 2/3 of the v2 step's
+# instructions in its PTX); these take the element straight from the data pointer, read-only inputs through the
+# read-only cache on CUDA. Every array passed to them is made here, 1-D and contiguous (``WarpBackend``).
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+return __ldg(x.data + o);
+#else
+return x.data[o];
+#endif
+""")
+def ld(x: F, o: int) -> wp.float64: ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+return __ldg(x.data + o);
+#else
+return x.data[o];
+#endif
+""")
+def ldi(x: I, o: int) -> int: ...
+
+
+@wp.func_native("x.data[o] = y;")
+def put(x: F, o: int, y: wp.float64): ...
+
+
 @wp.func
 def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
     """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
     S rt tr tz zt) on its neighbour's cos/sin 3-vectors, harmonic k."""
-    o = 6 * nh * bcol[b] + k
+    o = 6 * nh * ldi(bcol, b) + k
     q = 12 * b
-    xrc = x[o]
-    xrs = x[o + nh]
-    xtc = x[o + 2 * nh]
-    xts = x[o + 3 * nh]
-    xzc = x[o + 4 * nh]
-    xzs = x[o + 5 * nh]
-    drr = bval[q] + h2 * bval[q + 5]
-    arz = bval[q + 1]
-    azr = bval[q + 2]
-    dzz = bval[q + 3] + h2 * bval[q + 7]
-    dtt = bval[q + 4] + h2 * bval[q + 6]
-    srt = h * bval[q + 8]
-    str_ = h * bval[q + 9]
-    stz = h * bval[q + 10]
-    szt = h * bval[q + 11]
+    xrc = ld(x, o)
+    xrs = ld(x, o + nh)
+    xtc = ld(x, o + 2 * nh)
+    xts = ld(x, o + 3 * nh)
+    xzc = ld(x, o + 4 * nh)
+    xzs = ld(x, o + 5 * nh)
+    drr = ld(bval, q) + h2 * ld(bval, q + 5)
+    arz = ld(bval, q + 1)
+    azr = ld(bval, q + 2)
+    dzz = ld(bval, q + 3) + h2 * ld(bval, q + 7)
+    dtt = ld(bval, q + 4) + h2 * ld(bval, q + 6)
+    srt = h * ld(bval, q + 8)
+    str_ = h * ld(bval, q + 9)
+    stz = h * ld(bval, q + 10)
+    szt = h * ld(bval, q + 11)
     return vec6d(drr * xrc + arz * xzc + srt * xts, dtt * xtc + str_ * xrs + stz * xzs,
                  azr * xrc + dzz * xzc + szt * xts, drr * xrs + arz * xzs - srt * xtc,
                  dtt * xts - str_ * xrc - stz * xzc, azr * xrs + dzz * xzs - szt * xtc)
@@ -63,8 +91,8 @@ def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F
     four at a time so that their loads are in flight together (chains of dependent loads limited the v1 kernel)."""
     h2 = h * h
     f = vec6d()
-    b = int(bptr[i])
-    e = int(bptr[i + 1])
+    b = int(ldi(bptr, i))
+    e = int(ldi(bptr, i + 1))
     while b + 3 < e:
         f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x)) + (
             block_force(b + 2, k, nh, h, h2, bcol, bval, x) + block_force(b + 3, k, nh, h, h2, bcol, bval, x))
@@ -78,30 +106,31 @@ def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F
 @wp.func
 def node6(x: F, o: int, nh: int):
     """Node 6-vector [r~, theta~, z~, r-, theta-, z-] at flat offset o = 6 nh i + k of the (dof, cos/sin, h) state."""
-    return vec6d(x[o], x[o + 2 * nh], x[o + 4 * nh], x[o + nh], x[o + 3 * nh], x[o + 5 * nh])
+    return vec6d(ld(x, o), ld(x, o + 2 * nh), ld(x, o + 4 * nh), ld(x, o + nh), ld(x, o + 3 * nh), ld(x, o + 5 * nh))
 
 
 @wp.func
 def store6(x: F, o: int, nh: int, y: vec6d):
-    x[o] = y[0]
-    x[o + 2 * nh] = y[1]
-    x[o + 4 * nh] = y[2]
-    x[o + nh] = y[3]
-    x[o + 3 * nh] = y[4]
-    x[o + 5 * nh] = y[5]
+    put(x, o, y[0])
+    put(x, o + 2 * nh, y[1])
+    put(x, o + 4 * nh, y[2])
+    put(x, o + nh, y[3])
+    put(x, o + 3 * nh, y[4])
+    put(x, o + 5 * nh, y[5])
 
 
 @wp.func
 def row4(M: F, b: int, st: int, y: vec6d):
-    return M[b] * y[0] + M[b + st] * y[1] + M[b + 2 * st] * y[3] + M[b + 3 * st] * y[4]
+    return ld(M, b) * y[0] + ld(M, b + st) * y[1] + ld(M, b + 2 * st) * y[3] + ld(M, b + 3 * st) * y[4]
 
 
 @wp.func
 def apply20(M: F, b: int, st: int, y: vec6d):
     """A split 6x6 table (``operators.split6``; value q at b + q st) times y: the (r, theta) 4x4 and the z 2x2."""
     a = b + 16 * st
-    return vec6d(row4(M, b, st, y), row4(M, b + 4 * st, st, y), M[a] * y[2] + M[a + st] * y[5],
-                 row4(M, b + 8 * st, st, y), row4(M, b + 12 * st, st, y), M[a + 2 * st] * y[2] + M[a + 3 * st] * y[5])
+    return vec6d(row4(M, b, st, y), row4(M, b + 4 * st, st, y), ld(M, a) * y[2] + ld(M, a + st) * y[5],
+                 row4(M, b + 8 * st, st, y), row4(M, b + 12 * st, st, y),
+                 ld(M, a + 2 * st) * y[2] + ld(M, a + 3 * st) * y[5])
 
 
 @wp.func
@@ -119,34 +148,35 @@ def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, u
                 omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
     """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v): the lumped
     per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2 (h = 0)."""
-    h = hval[k]
+    h = ld(hval, k)
     o = 6 * nh * i + k
     u6 = node6(uh_in, o, nh)
     v6 = node6(v_in, o, nh)
-    r6 = -f6 - mass[i] * apply20(D6, k, nh, u6)
-    li = load_index[i]
+    r6 = -f6 - ld(mass, i) * apply20(D6, k, nh, u6)
+    li = ldi(load_index, i)
     if li >= 0:
         fr = wp.float64(0.0)
         ft = wp.float64(0.0)
         fz = wp.float64(0.0)
         for q in range(nq):
-            fq = forces[j * nq + q]
-            fr = fr + load_table[3 * nq * li + q] * fq
-            ft = ft + load_table[3 * nq * li + nq + q] * fq
-            fz = fz + load_table[3 * nq * li + 2 * nq + q] * fq
+            fq = ld(forces, j * nq + q)
+            fr = fr + ld(load_table, 3 * nq * li + q) * fq
+            ft = ft + ld(load_table, 3 * nq * li + nq + q) * fq
+            fz = fz + ld(load_table, 3 * nq * li + 2 * nq + q) * fq
         fac_c = wp.float64(1.0)
         fac_s = wp.float64(0.0)
         if h == wp.float64(0.0):
             fac_c = wp.float64(0.5)
         elif lagrangian != 0:
-            ph = h * omega * taus[j]
+            ph = h * omega * ld(taus, j)
             fac_c = wp.cos(ph)
             fac_s = -wp.sin(ph)
         r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
     if h == wp.float64(0.0):
-        r6 = r6 + vec6d(fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    base = 20 * nh * cls[nh * i + k] + k
-    vn = apply20(Av, base, nh, v6) + (dt / mass[i]) * apply20(Af, base, nh, r6)
+        r6 = r6 + vec6d(ld(fc0, 3 * i), ld(fc0, 3 * i + 1), ld(fc0, 3 * i + 2),
+                        wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    base = 20 * nh * ldi(cls, nh * i + k) + k
+    vn = apply20(Av, base, nh, v6) + (dt / ld(mass, i)) * apply20(Af, base, nh, r6)
     un = u6 + dt * vn
     store6(v_out, o, nh, vn)
     store6(uh_out, o, nh, un)
@@ -160,7 +190,7 @@ def node_step(i: int, k: int, j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in:
               load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
               beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
-    h = hval[k]
+    h = ld(hval, k)
     f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
     if beta > wp.float64(0.0):
         f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
