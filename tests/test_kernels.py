@@ -204,6 +204,31 @@ def test_node_blocks_hold_the_csr(vmodel, omega):
         node_blocks(replace(tab, c=bad))
 
 
+def test_node_order_windows_sort_by_block_count(vmodel, omega):
+    """node_order: reverse Cuthill-McKee (window 1), then within each window the nodes with more blocks first,
+    RCM order kept among equals; every node once."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    from flexwheel.kernels.operators import node_blocks, node_order
+
+    tab = make_integrator(vmodel, omega, H)._tab
+    rcm = node_order(tab, window=1)
+    G = sp.csr_array((np.ones(len(tab.indices)), (np.repeat(np.arange(3 * tab.n_nodes), np.diff(tab.indptr)) // 3,
+                                                   tab.indices // 3)), shape=(tab.n_nodes,) * 2)
+    assert np.array_equal(rcm, reverse_cuthill_mckee(G.tocsr(), symmetric_mode=True))
+    w = 8
+    order = node_order(tab, window=w)
+    assert sorted(order) == list(range(tab.n_nodes))
+    count = np.diff(node_blocks(tab, order)[0])
+    pos = {n: p for p, n in enumerate(rcm)}
+    for s in range(0, tab.n_nodes, w):
+        win = order[s:s + w]
+        assert set(win) == set(rcm[s:s + w])
+        assert np.all(np.diff(count[s:s + w]) <= 0)
+        same = np.diff(count[s:s + w]) == 0
+        assert np.all(np.diff([pos[n] for n in win])[same] > 0)
+
+
 def test_bytes_per_step_are_the_arrays_the_step_streams(vmodel, omega):
     """The counted bytes of a step equal the sizes of the node-block arrays read once, the state read and
     written once, and the per-node mass, class and load-index arrays (int32 indices, float64 values)."""
