@@ -11,7 +11,8 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   every neighbour's state plus the block values;
 - ``step``: the product's fused step; ``step rNN``: the same kernel compiled with at most NN registers a thread
   (``wp.kernel(cuda_max_registers=NN)``); ``step w2`` / ``step w1``: the force taking a node's blocks two / one
-  at a time (fewer registers, less in flight a thread); ``chunked xB``: the same step with B thread blocks an
+  at a time (fewer registers, less in flight a thread); ``step l2`` / ``step l2w2``: four / two at a time, each
+  block's 12 values in six 16-byte loads; ``chunked xB``: the same step with B thread blocks an
   SM, each block walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); each at every block
   size asked. Every step variant's state after one step is compared with the product's ("diff vs step").
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
@@ -36,7 +37,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_force, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
+    F, I, block_force, ld, ldi, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -92,8 +93,8 @@ def node_force_w2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval
     """``warp_backend.node_force`` taking a node's blocks two at a time instead of four."""
     h2 = h * h
     f = vec6d()
-    b = int(bptr[i])
-    e = int(bptr[i + 1])
+    b = int(ldi(bptr, i))
+    e = int(ldi(bptr, i + 1))
     while b + 1 < e:
         f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x))
         b = b + 2
@@ -107,7 +108,7 @@ def node_force_w1(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval
     """``warp_backend.node_force`` taking a node's blocks one at a time."""
     h2 = h * h
     f = vec6d()
-    for b in range(bptr[i], bptr[i + 1]):
+    for b in range(ldi(bptr, i), ldi(bptr, i + 1)):
         f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
     return f
 
@@ -132,7 +133,81 @@ def with_force(force):
     return wp.kernel(kernel, module="unique")
 
 
-WIDTHS = {"w2": node_force_w2, "w1": node_force_w1}
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+const double2 t = __ldg(reinterpret_cast<const double2*>(x.data + o));
+return wp::vec_t<2, wp::float64>(t.x, t.y);
+#else
+return wp::vec_t<2, wp::float64>(x.data[o], x.data[o + 1]);
+#endif
+""")
+def ld2(x: F, o: int) -> wp.vec2d:
+    """x[o], x[o + 1] in one 16-byte load (o even: the arrays are 256-byte aligned)."""
+    ...
+
+
+@wp.func
+def block_force_l2(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
+    """``warp_backend.block_force`` with the block's 12 values in six 16-byte loads instead of twelve."""
+    o = 6 * nh * ldi(bcol, b) + k
+    q = 12 * b
+    xrc = ld(x, o)
+    xrs = ld(x, o + nh)
+    xtc = ld(x, o + 2 * nh)
+    xts = ld(x, o + 3 * nh)
+    xzc = ld(x, o + 4 * nh)
+    xzs = ld(x, o + 5 * nh)
+    a01 = ld2(bval, q)
+    a23 = ld2(bval, q + 2)
+    a45 = ld2(bval, q + 4)
+    c67 = ld2(bval, q + 6)
+    s89 = ld2(bval, q + 8)
+    s01 = ld2(bval, q + 10)
+    drr = a01[0] + h2 * a45[1]
+    dzz = a23[1] + h2 * c67[1]
+    dtt = a45[0] + h2 * c67[0]
+    srt = h * s89[0]
+    str_ = h * s89[1]
+    stz = h * s01[0]
+    szt = h * s01[1]
+    return vec6d(drr * xrc + a01[1] * xzc + srt * xts, dtt * xtc + str_ * xrs + stz * xzs,
+                 a23[0] * xrc + dzz * xzc + szt * xts, drr * xrs + a01[1] * xzs - srt * xtc,
+                 dtt * xts - str_ * xrc - stz * xzc, a23[0] * xrs + dzz * xzs - szt * xtc)
+
+
+@wp.func
+def node_force_l2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+    """``warp_backend.node_force`` (four blocks at a time) with ``block_force_l2``."""
+    h2 = h * h
+    f = vec6d()
+    b = int(ldi(bptr, i))
+    e = int(ldi(bptr, i + 1))
+    while b + 3 < e:
+        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x)) + (
+            block_force_l2(b + 2, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 3, k, nh, h, h2, bcol, bval, x))
+        b = b + 4
+    while b < e:
+        f = f + block_force_l2(b, k, nh, h, h2, bcol, bval, x)
+        b = b + 1
+    return f
+
+
+@wp.func
+def node_force_l2w2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+    """``node_force_w2`` (two blocks at a time) with ``block_force_l2``."""
+    h2 = h * h
+    f = vec6d()
+    b = int(ldi(bptr, i))
+    e = int(ldi(bptr, i + 1))
+    while b + 1 < e:
+        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x))
+        b = b + 2
+    if b < e:
+        f = f + block_force_l2(b, k, nh, h, h2, bcol, bval, x)
+    return f
+
+
+WIDTHS = {"w2": node_force_w2, "w1": node_force_w1, "l2": node_force_l2, "l2w2": node_force_l2w2}
 
 
 def capped(nregs: int):

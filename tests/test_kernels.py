@@ -310,12 +310,12 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
 
     dtc = make_integrator(vmodel, step_anatomy.OMEGA, H).dt_critical
     rows, sizes = step_anatomy.anatomy(vmodel, dtc, H, caps=(64,), threads=(64,), chunks=(1, 3), device="cpu",
-                                       steps=2, reps=1, widths=("w2", "w1"))
-    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step w2", "step w1", "step r64",
-                                         "chunked x1", "chunked x3"]
+                                       steps=2, reps=1, widths=("w2", "w1", "l2", "l2w2"))
+    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step w2", "step w1", "step l2",
+                                         "step l2w2", "step r64", "chunked x1", "chunked x3"]
     diff = {r["part"]: r["diff"] for r in rows if r["diff"] is not None}
-    assert len(diff) == 6 and diff["step r64"] == diff["chunked x1"] == diff["chunked x3"] == 0.0
-    assert diff["step w2"] < 1e-14 and diff["step w1"] < 1e-14  # the sum over blocks grouped otherwise
+    assert len(diff) == 8 and diff["step r64"] == diff["chunked x1"] == diff["chunked x3"] == diff["step l2"] == 0.0
+    assert max(diff[f"step {w}"] for w in ("w2", "w1", "l2w2")) < 1e-14  # the sum over blocks grouped otherwise
     tab = make_integrator(vmodel, step_anatomy.OMEGA, H, dt_critical=dtc)._tab
     assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
 
