@@ -121,8 +121,8 @@ AXIAL = (2, 5)
 
 
 # Nodes a window of the GPU order (``node_order``): sorting by block count within 64 RCM-ordered nodes leaves a
-# warp's threads walking equally many blocks (1.02-1.08x the fewest block-iterations a warp instead of 1.18-1.55x
-# on the default wheelset at H = 32-8) and keeps neighbours close (34 nodes apart on average instead of 30).
+# warp's threads walking equally many blocks (the warps' loops run 1.01-1.04x the fewest block-iterations instead of
+# 1.18-1.55x on the default wheelset at H = 32-8) and keeps neighbours close (34 nodes apart on average, not 30).
 NODE_WINDOW = 64
 
 

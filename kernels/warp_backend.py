@@ -2,7 +2,8 @@
 
 Inputs are ``operators.NodeTables``: A, C, S as 3x3 node blocks of their 12 structural non-zeros (~11 blocks a
 node on the default wheelset, 12 consecutive values each), the nodes renumbered by reverse Cuthill-McKee so
-that a thread block's neighbours are close in memory, every array flat. A thread walks its node's blocks once,
+that a thread block's neighbours are close in memory and, within windows of 64, by block count so that a warp's
+threads walk equally many blocks (``operators.node_order``), every array flat and read through ``ld``/``ldi``. A thread walks its node's blocks once,
 four at a time (``node_force``: the (A + h^2 C) and h S terms of K_h on the cos/sin pair of all three rows),
 then ``node_update`` adds the lumped per-node terms and loads and applies the implicit-midpoint kick and the
 drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are
@@ -229,8 +230,8 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, 
 
 
 class WarpBackend:
-    # CUDA threads a block: at 96 registers a thread (sm_90, benchmarks/kernel_resources.py) an SM holds 20 warps
-    # in blocks of 128, 16 in blocks of 256
+    # CUDA threads a block: at 128 registers a thread (sm_90, benchmarks/kernel_resources.py) an SM holds 16 warps
+    # in blocks of 128 or 256
     threads = 128
 
     def __init__(self, tab: StepTables, device: str):

@@ -320,6 +320,28 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
     assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
 
 
+def test_kernel_resources_counts_ptx_and_warp_balance(vmodel, tmp_path):
+    """benchmarks/kernel_resources.py: the PTX counts of a hand-written entry; the warp balance is 1 for warps of
+    one thread, at least 1 otherwise, and the product's windows balance warps no worse than plain RCM."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    import kernel_resources as kr
+
+    ptx = tmp_path / "k.ptx"
+    ptx.write_text(".visible .entry other_kernel(\n)\n{\n\tadd.s32 \t%r1, %r2, %r3;\n}\n"
+                   ".visible .entry step_kernel_ab_cuda_kernel_forward(\n\t.param .u64 p\n)\n{\n"
+                   "\t.reg .f64 %fd<4>;\n$L__BB0_1:\n\tld.global.nc.f64 \t%fd1, [%rd1];\n"
+                   "\tmul.wide.s32 \t%rd2, %r1, 8;\n\tadd.s64 \t%rd3, %rd1, %rd2;\n"
+                   "\tfma.rn.f64 \t%fd2, %fd1, %fd1, %fd1;\n\tsetp.lt.s32 \t%p1, %r1, 4;\n"
+                   "\t@%p1 bra \t$L__BB0_1;\n\tst.global.f64 \t[%rd3], %fd2;\n\tret;\n}\n")
+    assert kr.ptx_counts(ptx, "step_kernel") == dict(all=8, global_loads=1, f64=1, integer=2)
+    assert kr.warp_balance(vmodel, H, 1, warp=1)[0] == 1.0
+    rcm, windows = kr.warp_balance(vmodel, H, 1)[0], kr.warp_balance(vmodel, H, 64)[0]
+    assert 1.0 <= windows <= rcm
+
+
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_benchmark_split_variant_matches_the_reference():
     """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
