@@ -138,12 +138,10 @@ def node_order(tab: "StepTables", window: int | None = None) -> np.ndarray:
     N = tab.n_nodes
     w = NODE_WINDOW if window is None else int(window)
     rows = np.repeat(np.arange(3 * N), np.diff(tab.indptr)) // 3
-    G = sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))
-    G.sum_duplicates()
-    rcm = reverse_cuthill_mckee(G.tocsr(), symmetric_mode=True).astype(np.int64)
-    blocks = np.diff(G.tocsr().indptr)[rcm]
-    key = np.arange(N) // max(w, 1) * (blocks.max() + 1) + (blocks.max() - blocks)
-    return rcm[np.argsort(key, kind="stable")]
+    G = sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))  # duplicates summed
+    rcm = reverse_cuthill_mckee(G, symmetric_mode=True).astype(np.int64)
+    blocks = np.diff(G.indptr)[rcm]  # a node's neighbours (itself included) = its blocks
+    return rcm[np.lexsort((-blocks, np.arange(N) // max(w, 1)))]  # by window, then more blocks first (stable)
 
 
 def node_blocks(tab: "StepTables", order=None):
