@@ -183,7 +183,8 @@ def node_force_l2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval
     b = int(ldi(bptr, i))
     e = int(ldi(bptr, i + 1))
     while b + 3 < e:
-        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x)) + (
+        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x)
+                 + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x)) + (
             block_force_l2(b + 2, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 3, k, nh, h, h2, bcol, bval, x))
         b = b + 4
     while b < e:

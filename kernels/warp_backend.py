@@ -6,11 +6,11 @@ that a thread block's neighbours are close in memory and, within windows of 64, 
 threads walk equally many blocks (``operators.node_order``), every array flat and read through ``ld``/``ldi``.
 A thread walks its node's blocks once, four at a time (``node_force``: the (A + h^2 C) and h S terms of K_h on
 the cos/sin pair of all three rows), then ``node_update`` adds the lumped per-node terms and loads and applies
-the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'. The per-node 6x6 tables are
-stored as their (r, theta) 4x4 and z 2x2 parts (``operators.split6``, 20 values). Threads of one node are
-consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one broadcast each; the state is
-stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of a node read consecutive
-addresses.
+the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'.
+The per-node 6x6 tables are stored as their (r, theta) 4x4 and z 2x2 parts (``operators.split6``, 20 values).
+Threads of one node are consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one
+broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of
+a node read consecutive addresses.
 The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA a block
 of steps is captured once into a graph (wp.ScopedCapture) and replayed; on the CPU one launch of a serial
 kernel runs the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a
