@@ -88,29 +88,31 @@ def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol
         f = f + tb
 
 
-@wp.func
-def node_force_w2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
-    """``warp_backend.node_force`` taking a node's blocks two at a time instead of four."""
-    h2 = h * h
-    f = vec6d()
-    b = int(ldi(bptr, i))
-    e = int(ldi(bptr, i + 1))
-    while b + 1 < e:
-        f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x))
-        b = b + 2
-    if b < e:
-        f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
-    return f
+def force_loop(block, width: int):
+    """``warp_backend.node_force`` with another block function and taking a node's blocks ``width`` (4, 2 or 1) at
+    a time, summed in the same groups: ``force_loop(block_force, 4)`` is the product's loop."""
 
+    @wp.func
+    def node_force_variant(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+        h2 = h * h
+        f = vec6d()
+        b = int(ldi(bptr, i))
+        e = int(ldi(bptr, i + 1))
+        if wp.static(width == 4):
+            while b + 3 < e:
+                f = f + (block(b, k, nh, h, h2, bcol, bval, x) + block(b + 1, k, nh, h, h2, bcol, bval, x)) + (
+                    block(b + 2, k, nh, h, h2, bcol, bval, x) + block(b + 3, k, nh, h, h2, bcol, bval, x))
+                b = b + 4
+        if wp.static(width == 2):
+            while b + 1 < e:
+                f = f + (block(b, k, nh, h, h2, bcol, bval, x) + block(b + 1, k, nh, h, h2, bcol, bval, x))
+                b = b + 2
+        while b < e:
+            f = f + block(b, k, nh, h, h2, bcol, bval, x)
+            b = b + 1
+        return f
 
-@wp.func
-def node_force_w1(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
-    """``warp_backend.node_force`` taking a node's blocks one at a time."""
-    h2 = h * h
-    f = vec6d()
-    for b in range(ldi(bptr, i), ldi(bptr, i + 1)):
-        f = f + block_force(b, k, nh, h, h2, bcol, bval, x)
-    return f
+    return node_force_variant
 
 
 def with_force(force):
@@ -175,40 +177,7 @@ def block_force_l2(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol:
                  dtt * xts - str_ * xrc - stz * xzc, a23[0] * xrs + dzz * xzs - szt * xtc)
 
 
-@wp.func
-def node_force_l2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
-    """``warp_backend.node_force`` (four blocks at a time) with ``block_force_l2``."""
-    h2 = h * h
-    f = vec6d()
-    b = int(ldi(bptr, i))
-    e = int(ldi(bptr, i + 1))
-    while b + 3 < e:
-        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x)
-                 + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x)) + (
-            block_force_l2(b + 2, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 3, k, nh, h, h2, bcol, bval, x))
-        b = b + 4
-    while b < e:
-        f = f + block_force_l2(b, k, nh, h, h2, bcol, bval, x)
-        b = b + 1
-    return f
-
-
-@wp.func
-def node_force_l2w2(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
-    """``node_force_w2`` (two blocks at a time) with ``block_force_l2``."""
-    h2 = h * h
-    f = vec6d()
-    b = int(ldi(bptr, i))
-    e = int(ldi(bptr, i + 1))
-    while b + 1 < e:
-        f = f + (block_force_l2(b, k, nh, h, h2, bcol, bval, x) + block_force_l2(b + 1, k, nh, h, h2, bcol, bval, x))
-        b = b + 2
-    if b < e:
-        f = f + block_force_l2(b, k, nh, h, h2, bcol, bval, x)
-    return f
-
-
-WIDTHS = {"w2": node_force_w2, "w1": node_force_w1, "l2": node_force_l2, "l2w2": node_force_l2w2}
+WIDTHS = {"w2": (block_force, 2), "w1": (block_force, 1), "l2": (block_force_l2, 4), "l2w2": (block_force_l2, 2)}
 
 
 def capped(nregs: int):
@@ -276,7 +245,7 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         parts = {}
     parts["step"] = stepper(step_kernel)
     for w in widths:
-        parts[f"step {w}"] = stepper(with_force(WIDTHS[w]))
+        parts[f"step {w}"] = stepper(with_force(force_loop(*WIDTHS[w])))
     for r in caps:
         parts[f"step r{r}"] = stepper(capped(r))
     sms = b.device.sm_count if b.device.is_cuda else 1
