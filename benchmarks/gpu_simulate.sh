@@ -13,7 +13,7 @@ set -eo pipefail
 source benchmarks/gpu_package.sh
 mkdir -p "$OUT"
 for case in ${CASES:-coarse full}; do
-  python3 - "$case" "$PWD/.bench/default_$case.npz" "$OUT/$case.toml" <<'EOF'
+  python3 -P - "$case" "$PWD/.bench/default_$case.npz" "$OUT/$case.toml" <<'EOF'
 import sys
 from flexwheel.scenarios.scenario import default_scenario_text
 
@@ -27,6 +27,6 @@ assert f'mesh = "{mesh}"' in text and "rerun = false" in text
 open(out, "w").write(text)
 EOF
   echo "== $case: ${BACKEND:-warp} ${DEVICE:-cuda}"
-  python3 -m flexwheel simulate "$OUT/$case.toml" --backend ${BACKEND:-warp} --device ${DEVICE:-cuda} \
+  python3 -P -m flexwheel simulate "$OUT/$case.toml" --backend ${BACKEND:-warp} --device ${DEVICE:-cuda} \
     --out "$OUT/$case" 2>&1 | grep -v "^  t = " | tee "$OUT/$case.log"
 done
