@@ -101,7 +101,8 @@ def time_backend(model, dtc, H, backend, device, min_time=2.0):
 
 
 def agreement(model, dtc, H, backend, device, n=256):
-    """Max relative difference of (U, V) from the numpy reference after n steps (same start, same loads)."""
+    """Max relative difference of (U, V) and of the energies from the numpy reference after n steps (same start,
+    same loads); the backend takes them in blocks of 1, n/2 - 1 and n/2 steps (graphs of odd and even length)."""
     from flexwheel.kernels import make_integrator
 
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -110,12 +111,17 @@ def agreement(model, dtc, H, backend, device, n=256):
     V = rng.standard_normal((H + 1, 2, model.n)) * 1e-3
     F = rng.uniform(0, 1, (n, 2, 2)) * 1e5
     out = []
-    for be, dev in (("numpy", "cpu"), (backend, device)):
+    for be, dev, blocks in (("numpy", "cpu", (n,)), (backend, device, (1, n // 2 - 1, n - n // 2))):
         it = make_integrator(model, OMEGA, H, backend=be, device=dev, dt=dt, dt_critical=dtc)
         it.set_state(U, V, t=0.0)
-        it.step(n, F)
-        out.append(it.state())
-    return max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(*out))
+        done = 0
+        for m in blocks:
+            it.step(m, F[done:done + m])
+            done += m
+        out.append((*it.state(), it.energy()))
+    (u0, v0, e0), (u1, v1, e1) = out
+    return max([float(np.abs(a - b).max() / np.abs(a).max()) for a, b in ((u0, u1), (v0, v1))]
+               + [abs(e1[k] - e0[k]) / abs(e0[k]) for k in e0])
 
 
 _PRODUCT: dict = {}
@@ -138,19 +144,19 @@ def use_warp_variant(variant: str, threads: int | None = None) -> None:
 
 
 def use_taichi_launch(launch: str) -> None:
-    """'graph': the product's full block as one ti.graph run; 'direct': the same block launched UNROLL steps a
-    Python call (the path the graph replaced), for a same-run comparison."""
+    """'graph': the product's block as one ti.graph run; 'direct': the same block launched UNROLL steps a Python
+    call (the path the graph replaced), for a same-run comparison."""
     import flexwheel.kernels.taichi_backend as tb
 
     product = _PRODUCT.setdefault("taichi", tb.TaichiBackend)
     if launch == "graph":
         tb.TaichiBackend = product
     else:
-        def direct(self):
-            for j in range(0, tb.BLOCK, tb.UNROLL):
+        def direct(self, n):
+            for j in range(0, n * tb.UNROLL, tb.UNROLL):
                 self._run(tb.UNROLL, j)
 
-        tb.TaichiBackend = type("DirectTaichiBackend", (product,), {"_run_block": direct})
+        tb.TaichiBackend = type("DirectTaichiBackend", (product,), {"_run_graph": direct})
 
 
 def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 128,
@@ -169,7 +175,7 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
              f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}; Taichi block launch: "
              f"{taichi_launch}", "",
-             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy (256 steps at H=8, 16 else) |",
+             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
              "|---|---|---|---|---|---|---|---|---|"]
     rows = []
     for H in Hs:

@@ -201,13 +201,20 @@ class Integrator:
 
         The potential includes that of the constant centrifugal load Omega^2 c0 (Eq. 25), -2 u_0' Omega^2 c0 / 2.
         ``discrete`` = total - dt^2/8 v'K v is conserved exactly by the undamped, unforced scheme. In the
-        Eulerian frame K includes the -Omega^2 h^2 M terms, so this is the fixed-frame Hamiltonian."""
-        u, v = self._state_internal()
-        w = np.where(self._tab.harmonics == 0, 2.0, 1.0)[None, :, None]
-        m = np.repeat(self._tab.mass, 3)[:, None, None]
-        kin = 0.5 * float(np.sum(w * m * v * v))
-        h0 = self._tab.harmonics == 0
-        work = 2.0 * float(np.sum(u[:, h0, 0] * self._tab.fc0[:, None]))  # potential of the constant Omega^2 c0 / 2
-        pot = 0.5 * float(np.sum(w * u * effective_force(self._tab, self._mats, u))) - work
-        vkv = float(np.sum(w * v * effective_force(self._tab, self._mats, v)))
+        Eulerian frame K includes the -Omega^2 h^2 M terms, so this is the fixed-frame Hamiltonian. The sums are
+        taken where the state is (``energy_sums`` on the backend's device), so a sample costs no host product."""
+        mv2, uku, vkv, work = self._b.energy_sums()
+        kin, pot = 0.5 * mv2, 0.5 * uku - 2.0 * work
         return {"kinetic": kin, "potential": pot, "total": kin + pot, "discrete": kin + pot - self.dt**2 / 8 * vkv}
+
+
+def energy_sums(tab: StepTables, mats, uh, v) -> np.ndarray:
+    """[sum w m v.v, sum w u.K_eff u, sum w v.K_eff v, sum u~_0.Omega^2 c0 / 2] of Integrator.energy, with
+    u = u_{n+1/2} - dt/2 v_n, over (n, nh, 2) states (w = 2 at h = 0): the host reference of the backends' kernels."""
+    u = uh - 0.5 * tab.dt * v
+    w = np.where(tab.harmonics == 0, 2.0, 1.0)[None, :, None]
+    m = np.repeat(tab.mass, 3)[:, None, None]
+    h0 = tab.harmonics == 0
+    return np.array([float(np.sum(w * m * v * v)), float(np.sum(w * u * effective_force(tab, mats, u))),
+                     float(np.sum(w * v * effective_force(tab, mats, v))),
+                     float(np.sum(u[:, h0, 0] * tab.fc0[:, None]))])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .integrator import LIMIT, csr_mats, effective_force, from6, to6
+from .integrator import LIMIT, csr_mats, effective_force, energy_sums, from6, to6
 from .operators import StepTables
 
 
@@ -44,6 +44,9 @@ class NumpyBackend:
 
     def ok(self) -> bool:
         return bool(np.all(np.abs(self.uh) < LIMIT) and np.all(np.abs(self.v) < LIMIT))
+
+    def energy_sums(self):
+        return energy_sums(self.tab, self.mats, self.uh, self.v)
 
     def load_factors(self, tau):
         """(nh, 2) multipliers of the contact force F for harmonic h: Eq. 26 rotating / Eq. 34 fixed frame."""

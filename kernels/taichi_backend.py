@@ -9,12 +9,12 @@ for another arch re-initialises it, which invalidates Taichi integrators made be
 flush-to-zero for the whole process (after it, float("5e-324") is 0.0): numbers below 2.2e-308 become 0 in
 every later computation of the process, NumPy's included; nothing here depends on them.
 
-A full block of BLOCK steps is one ``ti.graph`` run (BLOCK / UNROLL dispatches of that kernel, compiled once,
-the arrays bound by name at each run), so Python marshals a launch's 27 arguments once a block instead of once
-every UNROLL steps. That marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) had held the CUDA
+A block of m steps is one ``ti.graph`` run (m // UNROLL dispatches of that kernel, compiled once per block
+length, the arrays bound by name at each run) and the m % UNROLL steps left launched alone, so Python marshals
+a launch's 27 arguments once a block instead of once every UNROLL steps. That marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) had held the CUDA
 step at 9-19 k steps/s whatever H, depending on the host; with the graph the H200 ran 27 / 27 / 17.6 k steps/s
-at H = 8 / 16 / 32, 1.9-3.0x the launch path in the same session (kernels_h100.md). Shorter blocks launch the
-kernel directly.
+at H = 8 / 16 / 32, 1.9-3.0x the launch path in the same session (kernels_h100.md). The energies are summed
+on the device (``energy_kernel``).
 
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
 inner loops serially too) and offers no CUDA-graph capture of launches, so unrolled top-level loops put several
@@ -124,6 +124,30 @@ def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.templa
         flag[0] = 1
 
 
+@ti.kernel
+def energy_kernel(n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2, uh: nd3, v: nd3, mass: nd1,
+                  D6: nd3, hval: nd1, fc0: nd1, dt: f64, parts: nd3):
+    """(node i, harmonic k)'s terms of ``integrator.energy_sums`` at parts[i, k] (as ``warp_backend.energy_kernel``)."""
+    for i, k in ti.ndrange(n_nodes, nh):
+        h = hval[k]
+        half = 0.5 * dt
+        m = mass[i]
+        v6 = ti.Vector([v[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
+        u6 = ti.Vector([uh[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64) - half * v6
+        fv = node_force(i, k, h, bptr, bcol, bval, v)
+        ku = node_force(i, k, h, bptr, bcol, bval, uh) - half * fv + m * apply20(D6, 0, k, u6)
+        kv = fv + m * apply20(D6, 0, k, v6)
+        w = ti.cast(1.0, f64)
+        work = ti.cast(0.0, f64)
+        if h == 0.0:
+            w = 2.0
+            work = u6[0] * fc0[3 * i] + u6[1] * fc0[3 * i + 1] + u6[2] * fc0[3 * i + 2]
+        parts[i, k, 0] = w * m * v6.dot(v6)
+        parts[i, k, 1] = w * u6.dot(ku)
+        parts[i, k, 2] = w * v6.dot(kv)
+        parts[i, k, 3] = work
+
+
 def _make_kernel(unroll: int):
     @ti.kernel
     def run(j0: ti.i32, n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2,
@@ -143,7 +167,7 @@ def _make_kernel(unroll: int):
 
 
 _KERNELS: dict = {}
-_BLOCK_STARTS = {f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}  # a block's dispatches: graph argument -> first step
+_STARTS = {f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}  # a block's dispatches: graph argument -> first step
 
 
 def _symbol(name, value):
@@ -182,9 +206,10 @@ class TaichiBackend:
         self.forces = ti.ndarray(dtype=f64, shape=(BLOCK, self.nq))
         self.taus = ti.ndarray(dtype=f64, shape=(BLOCK,))
         self.flag = ti.ndarray(dtype=ti.i32, shape=(1,))
+        self.parts = ti.ndarray(dtype=f64, shape=(tab.n_nodes, nh, 4))
         self.cur = 0
         self.scalars = [float(tab.omega), float(tab.dt), float(tab.beta), int(tab.lagrangian), self.nq]
-        self.graph = None
+        self.graphs = {}  # dispatches of UNROLL steps -> the compiled ti.graph
 
     def set(self, uh, v):
         self.bufs[self.cur][0].from_numpy(self.nodes.inside(uh))
@@ -207,6 +232,12 @@ class TaichiBackend:
     def ok(self) -> bool:
         return int(self.flag.to_numpy()[0]) == 0
 
+    def energy_sums(self):
+        a = self.bufs[self.cur]
+        energy_kernel(self.tab.n_nodes, self.tab.nh, *self.const, a[0], a[1], self.rest[0], self.rest[4],
+                      self.rest[5], self.fc0, float(self.tab.dt), self.parts)
+        return self.parts.to_numpy().reshape(-1, 4).sum(axis=0)
+
     def _args(self):
         """The kernel's arguments after j0, on the current buffers."""
         a, b = self.bufs[self.cur], self.bufs[1 - self.cur]
@@ -218,28 +249,25 @@ class TaichiBackend:
         if unroll % 2:
             self.cur = 1 - self.cur
 
-    def _run_block(self):
-        """BLOCK steps as one run of a compiled ti.graph (UNROLL is even: it ends on the buffers it started from)."""
+    def _run_graph(self, n):
+        """n x UNROLL steps as one run of a compiled ti.graph (UNROLL is even: it ends on the buffers it started
+        from), one graph per n, compiled at its first use (a run meets full blocks and its output segments)."""
         values = {f"x{q}": v for q, v in enumerate(self._args())}
-        if self.graph is None:
+        starts = dict(list(_STARTS.items())[:n])
+        if n not in self.graphs:
             g = ti.graph.GraphBuilder()
             args = [_symbol(name, v) for name, v in values.items()]
-            for j0 in _BLOCK_STARTS:
+            for j0 in starts:
                 g.dispatch(_kernel(UNROLL), ti.graph.Arg(ti.graph.ArgKind.SCALAR, j0, dtype=ti.i32), *args)
-            self.graph = g.compile()
-        self.graph.run({**values, **_BLOCK_STARTS})
+            self.graphs[n] = g.compile()
+        self.graphs[n].run({**values, **starts})
 
     def advance(self, forces, taus):
         m, f, t = padded_block(forces, taus, self.nq)
         self.forces.from_numpy(f)
         self.taus.from_numpy(t)
-        if m == BLOCK:
-            self._run_block()
-            return
-        j = 0
-        while m - j >= UNROLL:
-            self._run(UNROLL, j)
-            j += UNROLL
-        while j < m:
+        n = m // UNROLL
+        if n:
+            self._run_graph(n)
+        for j in range(n * UNROLL, m):
             self._run(1, j)
-            j += 1

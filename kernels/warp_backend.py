@@ -11,10 +11,11 @@ The per-node 6x6 tables are stored as their (r, theta) 4x4 and z 2x2 parts (``op
 Threads of one node are consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one
 broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of
 a node read consecutive addresses.
-The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA a block
-of steps is captured once into a graph (wp.ScopedCapture) and replayed; on the CPU one launch of a serial
-kernel runs the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a
-non-finite or overflowing value, so the per-block check reads one int.
+The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA the steps
+of a block are captured into a graph (wp.ScopedCapture) once per block length and starting buffer pair (full
+blocks, a run's shorter output segments) and replayed; on the CPU one launch of a serial kernel runs the whole
+block (Warp runs CPU kernel threads serially anyway). Every thread flags a non-finite or overflowing value, so
+the per-block check reads one int. The energies are summed on the device too (``energy_kernel``).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ vec6d = wp.types.vector(length=6, dtype=wp.float64)
 F = wp.array(dtype=wp.float64)
 I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
+GRAPHS = 8  # CUDA graphs kept, one per block length and starting buffer pair (a run uses two to four)
 
 
 # Reads and writes of the flat, contiguous arrays of the hot loop. Warp's own indexing wraps a negative index and
@@ -213,6 +215,34 @@ def step_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, u
 
 
 @wp.kernel
+def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, D6: F, hval: F, fc0: F,
+                  dt: wp.float64, parts: F):
+    """Thread (node i, harmonic k)'s terms of ``integrator.energy_sums`` (w m v.v, w u.K_eff u, w v.K_eff v,
+    u~.Omega^2 c0 / 2, w = 2 at h = 0) at parts[4 t ..], with u = u_{n+1/2} - dt/2 v (K u from K u_{n+1/2} and K v)."""
+    t = wp.tid()
+    i = t / nh
+    k = t - nh * i
+    h = ld(hval, k)
+    o = 6 * nh * i + k
+    m = ld(mass, i)
+    half = wp.float64(0.5) * dt
+    v6 = node6(v, o, nh)
+    u6 = node6(uh, o, nh) - half * v6
+    fv = node_force(i, k, nh, h, bptr, bcol, bval, v)
+    ku = node_force(i, k, nh, h, bptr, bcol, bval, uh) - half * fv + m * apply20(D6, k, nh, u6)
+    kv = fv + m * apply20(D6, k, nh, v6)
+    w = wp.float64(1.0)
+    work = wp.float64(0.0)
+    if h == wp.float64(0.0):
+        w = wp.float64(2.0)
+        work = u6[0] * ld(fc0, 3 * i) + u6[1] * ld(fc0, 3 * i + 1) + u6[2] * ld(fc0, 3 * i + 2)
+    put(parts, 4 * t, w * m * wp.dot(v6, v6))
+    put(parts, 4 * t + 1, w * wp.dot(u6, ku))
+    put(parts, 4 * t + 2, w * wp.dot(v6, kv))
+    put(parts, 4 * t + 3, work)
+
+
+@wp.kernel
 def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, uh_a: F, v_a: F,
                  uh_b: F, v_b: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I,
                  load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
@@ -259,8 +289,9 @@ class WarpBackend:
         self.forces = wp.zeros(BLOCK * self.nq, dtype=wp.float64, device=d)
         self.taus = wp.zeros(BLOCK, dtype=wp.float64, device=d)
         self.flag = wp.zeros(1, dtype=wp.int32, device=d)
+        self.parts = wp.zeros(4 * N * nh, dtype=wp.float64, device=d)
         self.cur = 0
-        self.graph = None
+        self.graphs = {}  # CUDA: (steps, buffer pair at the start) -> the captured launches
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
     # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order (``NodeTables``)
@@ -285,6 +316,14 @@ class WarpBackend:
     def ok(self) -> bool:
         return int(self.flag.numpy()[0]) == 0
 
+    def energy_sums(self):
+        uh, v = self.bufs[self.cur]
+        c = self.const
+        wp.launch(energy_kernel, dim=self.tab.n_nodes * self.tab.nh, device=self.device, block_dim=self.threads,
+                  inputs=[self.tab.nh, c["bptr"], c["bcol"], c["bval"], uh, v, c["mass"], c["D6"], c["hval"],
+                          self.fc0, self.scalars[1], self.parts])
+        return self.parts.numpy().reshape(-1, 4).sum(axis=0)
+
     def _step_inputs(self, j, src, dst):
         c = self.const
         return [j, self.tab.nh, c["bptr"], c["bcol"], c["bval"], src[0], src[1], dst[0], dst[1], c["mass"],
@@ -303,16 +342,21 @@ class WarpBackend:
         self.taus.assign(t)
         if self.device.is_cpu:
             self._advance_cpu(m)
-        elif m == BLOCK:
-            if self.graph is None:
-                with wp.ScopedCapture(device=self.device) as cap:
-                    for j in range(BLOCK):
-                        self._launch(j)
-                self.graph = cap.graph  # BLOCK is even: the capture ends on the buffers it started from
-            wp.capture_launch(self.graph)
         else:
-            for j in range(m):
-                self._launch(j)
+            self._advance_graph(m)
+
+    def _advance_graph(self, m):
+        """CUDA: the m steps as one graph launch, captured at the first block of m steps from this buffer pair."""
+        key = (m, self.cur)
+        if key not in self.graphs:
+            if len(self.graphs) >= GRAPHS:
+                self.graphs.pop(next(iter(self.graphs)))
+            with wp.ScopedCapture(device=self.device) as cap:
+                for j in range(m):
+                    self._launch(j)
+            self.graphs[key] = cap.graph  # recorded, not run
+        wp.capture_launch(self.graphs[key])
+        self.cur = key[1] if m % 2 == 0 else 1 - key[1]
 
     def _advance_cpu(self, m):
         a, b = self.bufs[self.cur], self.bufs[1 - self.cur]

@@ -273,24 +273,89 @@ def test_warp_cuda_step_kernel_runs_right_on_the_cpu(monkeypatch):
         assert err <= 1e-9, (key, err)
 
 
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega):
+    """The CUDA path's graphs (one per block length and starting buffer pair) run on Warp's CPU device with the
+    capture emulated (the launches recorded, then replayed): blocks of 256, 131, 1, 131 and 256 steps give the
+    NumPy reference's state, the second 131-step block replays the first one's graph, the last 256 a new one."""
+    import flexwheel.kernels.warp_backend as wb
+
+    launch, replays = wb.wp.launch, []
+
+    class Capture:
+        def __init__(self, device):
+            self.graph = []
+
+        def __enter__(self):
+            monkeypatch.setattr(wb.wp, "launch", lambda *a, **k: self.graph.append((a, k)))
+            return self
+
+        def __exit__(self, *exc):
+            monkeypatch.setattr(wb.wp, "launch", launch)
+
+    def replay(graph):
+        replays.append(id(graph))
+        for a, k in graph:
+            launch(*a, **k)
+
+    monkeypatch.setattr(wb.wp, "ScopedCapture", Capture)
+    monkeypatch.setattr(wb.wp, "capture_launch", replay)
+    monkeypatch.setattr(wb.WarpBackend, "_advance_cpu", wb.WarpBackend._advance_graph)
+    U, V_ = _random_state(vmodel, H, seed=4)
+    lengths = (256, 131, 1, 131, 256)
+    F = np.random.default_rng(4).uniform(0.0, 1e5, (sum(lengths), 2, 2))
+    states = []
+    for be in ("numpy", "warp"):
+        it = make_integrator(vmodel, omega, H, backend=be)
+        it.set_state(U, V_, t=0.0)
+        done = 0
+        for n in lengths:
+            it.step(n, F[done:done + n])
+            done += n
+        states.append(it.state())
+    assert sorted(it._b.graphs) == [(1, 1), (131, 0), (256, 0), (256, 1)]
+    assert len(replays) == 5 and replays[1] == replays[3] and len(set(replays)) == 4
+    for a, b in zip(*states):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
+
+
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
+@pytest.mark.parametrize("frame", ["lagrangian", "eulerian"])
+def test_backend_energy_sums_match_the_host_reference(vmodel, omega, backend, frame):
+    """The energies summed by the backend's kernel on its device equal ``integrator.energy_sums`` (SciPy products
+    with K on the host) on the same state, after a loaded run so that every term is non-zero."""
+    if not _have(backend):
+        pytest.skip(f"{backend} not installed")
+    from flexwheel.kernels.integrator import energy_sums
+
+    it = make_integrator(vmodel, omega, H, frame=frame, backend=backend)
+    it.set_state(*_random_state(vmodel, H, seed=6))
+    it.step(40, np.tile([1e5, 2e4], (40, 2, 1)))
+    uh, v = it._b.get()
+    ref = energy_sums(it._tab, it._mats, uh, v)
+    got = it._b.energy_sums()
+    assert np.all(np.abs(ref) > 0)
+    assert np.allclose(got, ref, rtol=1e-12, atol=0)
+
+
 @pytest.mark.skipif(not _have("taichi"), reason="taichi not installed")
-def test_taichi_graph_block_equals_direct_launches(vmodel, omega):
-    """A full block run as one compiled ti.graph gives the same state, bit for bit, as the same steps launched
-    one kernel call at a time; and the graph is what a full block uses."""
-    from flexwheel.kernels.integrator import BLOCK
+@pytest.mark.parametrize("steps", [256, 131])
+def test_taichi_graph_block_equals_direct_launches(vmodel, omega, steps):
+    """A block (full, or shorter with steps left over) run as a compiled ti.graph gives the same state, bit for
+    bit, as the same steps launched one kernel call at a time; and the graph is what such a block uses."""
     from flexwheel.kernels.taichi_backend import UNROLL
 
     rng = np.random.default_rng(5)
     U, V_ = rng.standard_normal((2, H + 1, 2, vmodel.n)) * np.array([1e-6, 1e-3])[:, None, None, None]
-    F = rng.uniform(0.0, 1e5, (BLOCK, 2, 2))
+    F = rng.uniform(0.0, 1e5, (steps, 2, 2))
     out = []
     for direct in (False, True):
         it = make_integrator(vmodel, omega, H, backend="taichi")
         it.set_state(U, V_, t=0.0)
         if direct:
-            it._b._run_block = lambda b=it._b: [b._run(UNROLL, j) for j in range(0, BLOCK, UNROLL)]
-        it.step(BLOCK, F)
-        assert (it._b.graph is None) == direct
+            it._b._run_graph = lambda n, b=it._b: [b._run(UNROLL, j) for j in range(0, n * UNROLL, UNROLL)]
+        it.step(steps, F)
+        assert list(it._b.graphs) == ([] if direct else [steps // UNROLL])
         out.append(it.state())
     for a, b in zip(*out):
         assert np.array_equal(a, b)
