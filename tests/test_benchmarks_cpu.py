@@ -1,0 +1,67 @@
+"""benchmarks/step_anatomy.py's lanes variants (warp shuffles, CUDA only) checked without a GPU."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+wp = pytest.importorskip("warp")
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+
+
+def test_step_anatomy_refuses_lanes_on_the_cpu():
+    """No warps on Warp's CPU device: asking for lanes there fails before any work."""
+    import step_anatomy
+
+    with pytest.raises(ValueError, match="CUDA"):
+        step_anatomy.anatomy(None, None, 3, caps=(), threads=(128,), device="cpu", lanes=(2,))
+    with pytest.raises(SystemExit):
+        step_anatomy.main(["--device", "cpu", "--lanes", "2"])
+
+
+def test_step_anatomy_lanes_kernels_compile_for_sm90(tmp_path):
+    """Compiled by NVRTC for sm_90 (no GPU needed): the forces are summed with warp shuffles and the kernel keeps
+    the product's 128 registers a thread or fewer (16 warps an SM)."""
+    import kernel_resources as kr
+    import step_anatomy
+
+    wp.init()
+    if 90 not in wp.get_cuda_supported_archs():
+        pytest.skip("this Warp build cannot compile for sm_90")
+    for lanes in (2, 4):
+        module = step_anatomy.lanes_kernel(lanes).module
+        ptx = wp.compile_aot_module(module, arch=90, module_dir=tmp_path / f"ptx{lanes}", use_ptx=True)
+        assert "shfl.sync.bfly.b32" in ptx[0].read_text()
+        cubins = wp.compile_aot_module(module, arch=90, module_dir=tmp_path / f"cubin{lanes}", use_ptx=False)
+        regs = [r["registers"] for c in cubins for r in kr.cubin_resources(Path(c)).values()]
+        assert regs and max(regs) <= 128
+
+
+@pytest.mark.parametrize("damping", [None, (50.0, 1e-8)])
+def test_step_anatomy_one_lane_kernel_is_the_step(damping):
+    """``lanes_kernel(1)`` (no shuffle, so it runs on Warp's CPU device) with the launch padded to whole thread
+    blocks gives the product's state after one step to rounding, with and without stiffness damping (beta v)."""
+    import numpy as np
+    import step_anatomy
+
+    from flexwheel.kernels import make_integrator
+    from flexwheel.kernels import verify as V
+    from flexwheel.kernels.warp_backend import step_kernel
+
+    model = V.verification_model(0.08, 1)
+    it = make_integrator(model, V.omega_of(model, 300.0), 3, backend="warp", damping=damping)
+    rng = np.random.default_rng(2)
+    it.set_state(rng.standard_normal((4, 2, model.n)) * 1e-6, rng.standard_normal((4, 2, model.n)) * 1e-3)
+    b = it._b
+    src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
+    dim = b.tab.n_nodes * b.tab.nh
+    out = []
+    for kernel, n, extra in ((step_kernel, dim, []), (step_anatomy.lanes_kernel(1), -(-dim // 128) * 128, [dim])):
+        inputs = b._step_inputs(0, src, dst)
+        for x in dst:
+            x.zero_()
+        wp.launch(kernel, dim=n, inputs=inputs[:2] + extra + inputs[2:], device=b.device)
+        out.append(np.concatenate([x.numpy() for x in dst]))
+    assert dim % 128 and np.abs(out[0]).max() > 0
+    assert np.abs(out[1] - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
