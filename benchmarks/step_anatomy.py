@@ -11,7 +11,9 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   every neighbour's state plus the block values;
 - ``step``: the product's fused step; ``step rNN``: the same kernel compiled with at most NN registers a thread
   (``wp.kernel(cuda_max_registers=NN)``); ``step w2`` / ``step w1``: the force taking a node's blocks two / one
-  at a time (fewer registers, less in flight a thread); ``step l2`` / ``step l2w2``: four / two at a time, each
+  at a time (fewer registers, less in flight a thread); ``step w8``: eight, then four (more in flight, more
+  registers); ``step pre`` / ``step w8pre``: four / eight at a time with the node's own state read before the
+  force loop (its loads overlap the gather); ``step l2`` / ``step l2w2``: four / two at a time, each
   block's 12 values in six 16-byte loads; ``chunked xB``: the same step with B thread blocks an SM, each block
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
   harmonic) pair, each walking every L-th block of the node, their forces summed by warp shuffles and the update
@@ -39,7 +41,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_force, ld, ldi, node6, node_force, node_step, node_update, step_kernel, store6, vec6d)
+    F, I, block_force, ld, ldi, node6, node_force, node_kick, node_step, node_update, step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -90,9 +92,10 @@ def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol
         f = f + tb
 
 
-def force_loop(block, width: int):
-    """``warp_backend.node_force`` with another block function and taking a node's blocks ``width`` (4, 2 or 1) at
-    a time, summed in the same groups: ``force_loop(block_force, 4)`` is the product's loop."""
+def force_loop(block, widths: tuple):
+    """``warp_backend.node_force`` with another block function, taking a node's blocks in groups of each width in
+    ``widths`` (8, 4, 2) in turn while they last, then one at a time: ``force_loop(block_force, (4,))`` is the
+    product's loop."""
 
     @wp.func
     def node_force_variant(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
@@ -100,12 +103,19 @@ def force_loop(block, width: int):
         f = vec6d()
         b = int(ldi(bptr, i))
         e = int(ldi(bptr, i + 1))
-        if wp.static(width == 4):
+        if wp.static(8 in widths):
+            while b + 7 < e:
+                f = f + ((block(b, k, nh, h, h2, bcol, bval, x) + block(b + 1, k, nh, h, h2, bcol, bval, x)) + (
+                    block(b + 2, k, nh, h, h2, bcol, bval, x) + block(b + 3, k, nh, h, h2, bcol, bval, x))) + (
+                    (block(b + 4, k, nh, h, h2, bcol, bval, x) + block(b + 5, k, nh, h, h2, bcol, bval, x)) + (
+                        block(b + 6, k, nh, h, h2, bcol, bval, x) + block(b + 7, k, nh, h, h2, bcol, bval, x)))
+                b = b + 8
+        if wp.static(4 in widths):
             while b + 3 < e:
                 f = f + (block(b, k, nh, h, h2, bcol, bval, x) + block(b + 1, k, nh, h, h2, bcol, bval, x)) + (
                     block(b + 2, k, nh, h, h2, bcol, bval, x) + block(b + 3, k, nh, h, h2, bcol, bval, x))
                 b = b + 4
-        if wp.static(width == 2):
+        if wp.static(2 in widths):
             while b + 1 < e:
                 f = f + (block(b, k, nh, h, h2, bcol, bval, x) + block(b + 1, k, nh, h, h2, bcol, bval, x))
                 b = b + 2
@@ -117,9 +127,10 @@ def force_loop(block, width: int):
     return node_force_variant
 
 
-def with_force(force):
+def with_force(force, prefetch: bool = False):
     """The product's step kernel with another node-force function (same update, same arithmetic order within a
-    block; the sum over blocks is grouped differently, so results agree to rounding, not bit for bit)."""
+    block; the sum over blocks is grouped differently, so results agree to rounding, not bit for bit); prefetch:
+    the node's own state (u, v) read before the force loop instead of after it (``warp_backend.node_kick``)."""
 
     def kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
                cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
@@ -128,11 +139,21 @@ def with_force(force):
         i = t / nh
         k = t - nh * i
         h = hval[k]
-        f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
-        if beta > wp.float64(0.0):
-            f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
-        node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
-                    load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+        if wp.static(prefetch):
+            o = 6 * nh * i + k
+            u6 = node6(uh_in, o, nh)
+            v6 = node6(v_in, o, nh)
+            f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
+            if beta > wp.float64(0.0):
+                f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
+            node_kick(i, k, j, nh, f6, u6, v6, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index, load_table,
+                      forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+        else:
+            f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
+            if beta > wp.float64(0.0):
+                f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
+            node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+                        load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
     return wp.kernel(kernel, module="unique")
 
@@ -179,7 +200,10 @@ def block_force_l2(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol:
                  dtt * xts - str_ * xrc - stz * xzc, a23[0] * xrs + dzz * xzs - szt * xtc)
 
 
-WIDTHS = {"w2": (block_force, 2), "w1": (block_force, 1), "l2": (block_force_l2, 4), "l2w2": (block_force_l2, 2)}
+# name: (block function, group widths, own state read before the force loop)
+WIDTHS = {"w2": (block_force, (2,), False), "w1": (block_force, (), False), "l2": (block_force_l2, (4,), False),
+          "l2w2": (block_force_l2, (2,), False), "w8": (block_force, (8, 4), False), "pre": (block_force, (4,), True),
+          "w8pre": (block_force, (8, 4), True)}
 
 
 @wp.func_native("""
@@ -327,7 +351,8 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         parts = {}
     parts["step"] = stepper(step_kernel)
     for w in widths:
-        parts[f"step {w}"] = stepper(with_force(force_loop(*WIDTHS[w])))
+        block, groups, prefetch = WIDTHS[w]
+        parts[f"step {w}"] = stepper(with_force(force_loop(block, groups), prefetch))
     for r in caps:
         parts[f"step r{r}"] = stepper(capped(r))
     sms = b.device.sm_count if b.device.is_cuda else 1
@@ -381,7 +406,7 @@ def main(argv=None) -> int:
     p.add_argument("--threads", default="128", help="CUDA threads a block, comma-separated")
     p.add_argument("--chunks", default="", help="chunked step: thread blocks an SM, comma-separated (e.g. 1,5)")
     p.add_argument("--steps-only", action="store_true", help="leave out stream, update and force")
-    p.add_argument("--widths", default="", help="steps whose force takes blocks w2 (two) or w1 (one) at a time")
+    p.add_argument("--widths", default="", help="step variants: " + ", ".join(WIDTHS) + " (module docstring)")
     p.add_argument("--lanes", default="", help="steps with L threads a (node, harmonic) pair, comma-separated "
                    "powers of two (e.g. 2,4); CUDA only")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],

@@ -149,12 +149,21 @@ def bad6(y: vec6d):
 def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
                 cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
                 omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
-    """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v): the lumped
-    per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2 (h = 0)."""
+    """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v) (``node_kick``
+    on the node's state read here)."""
+    o = 6 * nh * i + k
+    node_kick(i, k, j, nh, f6, node6(uh_in, o, nh), node6(v_in, o, nh), uh_out, v_out, mass, cls, Av, Af, D6, hval,
+              load_index, load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+
+
+@wp.func
+def node_kick(i: int, k: int, j: int, nh: int, f6: vec6d, u6: vec6d, v6: vec6d, uh_out: F, v_out: F, mass: F,
+              cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+              omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
+    """Kick and drift of node i, harmonic k, from its state (u6 = u_{n+1/2}, v6 = v_n) and elastic force f6: the
+    lumped per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2."""
     h = ld(hval, k)
     o = 6 * nh * i + k
-    u6 = node6(uh_in, o, nh)
-    v6 = node6(v_in, o, nh)
     r6 = -f6 - ld(mass, i) * apply20(D6, k, nh, u6)
     li = ldi(load_index, i)
     if li >= 0:

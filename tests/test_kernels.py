@@ -375,12 +375,21 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
 
     dtc = make_integrator(vmodel, step_anatomy.OMEGA, H).dt_critical
     rows, sizes = step_anatomy.anatomy(vmodel, dtc, H, caps=(64,), threads=(64,), chunks=(1, 3), device="cpu",
-                                       steps=2, reps=1, widths=("w2", "w1", "l2", "l2w2"))
+                                       steps=2, reps=1, widths=("w2", "w1", "l2", "l2w2", "w8", "pre", "w8pre"))
     assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step w2", "step w1", "step l2",
-                                         "step l2w2", "step r64", "chunked x1", "chunked x3"]
+                                         "step l2w2", "step w8", "step pre", "step w8pre", "step r64", "chunked x1",
+                                         "chunked x3"]
     diff = {r["part"]: r["diff"] for r in rows if r["diff"] is not None}
-    assert len(diff) == 8 and diff["step r64"] == diff["chunked x1"] == diff["chunked x3"] == diff["step l2"] == 0.0
-    assert max(diff[f"step {w}"] for w in ("w2", "w1", "l2w2")) < 1e-14  # the sum over blocks grouped otherwise
+    assert len(diff) == 11 and diff["step r64"] == diff["chunked x1"] == diff["chunked x3"] == diff["step l2"] == 0.0
+    assert diff["step pre"] == 0.0  # the same arithmetic, only the own state's loads moved
+    assert max(diff[f"step {w}"] for w in ("w2", "w1", "l2w2", "w8", "w8pre")) < 1e-14  # blocks summed otherwise
+    quad = V.verification_model(0.08, 2)  # quadratic: vertex nodes with 8 blocks and more, so w8's 8-loop runs
+    assert np.diff(make_integrator(quad, step_anatomy.OMEGA, 1, backend="warp")._b.nodes.bptr).max() >= 8
+    rows, _ = step_anatomy.anatomy(quad, make_integrator(quad, step_anatomy.OMEGA, 1).dt_critical, 1, caps=(),
+                                   threads=(64,), device="cpu", steps=2, reps=1, widths=("w8", "w8pre"),
+                                   parts_alone=False)
+    assert [r["part"] for r in rows] == ["step", "step w8", "step w8pre"]
+    assert 0 < max(r["diff"] for r in rows) < 1e-14
     tab = make_integrator(vmodel, step_anatomy.OMEGA, H, dt_critical=dtc)._tab
     assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
 
