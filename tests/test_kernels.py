@@ -204,6 +204,21 @@ def test_node_blocks_hold_the_csr(vmodel, omega):
         node_blocks(replace(tab, c=bad))
 
 
+def test_node_tables_move_states_between_orders(vmodel, omega):
+    """NodeTables.inside / outside: model node i's (dof, harmonic, cos/sin) values sit at internal node rank[i] as
+    (dof, cos/sin, harmonic); outside undoes inside, flat or not."""
+    from flexwheel.kernels.operators import NodeTables
+
+    tab = make_integrator(vmodel, omega, H)._tab
+    nt = NodeTables.of(tab)
+    X = np.random.default_rng(8).standard_normal((3 * tab.n_nodes, tab.nh, 2))
+    Y = nt.inside(X)
+    assert np.array_equal(nt.order[nt.rank], np.arange(tab.n_nodes))
+    i = 5
+    assert np.array_equal(Y[3 * nt.rank[i]:3 * nt.rank[i] + 3], X[3 * i:3 * i + 3].transpose(0, 2, 1))
+    assert np.array_equal(nt.outside(Y), X) and np.array_equal(nt.outside(Y.ravel()), X)
+
+
 def test_node_order_windows_sort_by_block_count(vmodel, omega):
     """node_order: reverse Cuthill-McKee (window 1), then within each window the nodes with more blocks first,
     RCM order kept among equals; every node once."""
