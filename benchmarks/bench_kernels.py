@@ -175,7 +175,8 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
              f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}; Taichi block launch: "
              f"{taichi_launch}", "",
-             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
+             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | "
+             "max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
              "|---|---|---|---|---|---|---|---|---|"]
     rows = []
     for H in Hs:

@@ -11,10 +11,10 @@ every later computation of the process, NumPy's included; nothing here depends o
 
 A block of m steps is one ``ti.graph`` run (m // UNROLL dispatches of that kernel, compiled once per block
 length, the arrays bound by name at each run) and the m % UNROLL steps left launched alone, so Python marshals
-a launch's 27 arguments once a block instead of once every UNROLL steps. That marshalling (0.23 ms for a launch of 19 ndarrays on the 2-core CPU) had held the CUDA
-step at 9-19 k steps/s whatever H, depending on the host; with the graph the H200 ran 27 / 27 / 17.6 k steps/s
-at H = 8 / 16 / 32, 1.9-3.0x the launch path in the same session (kernels_h100.md). The energies are summed
-on the device (``energy_kernel``).
+a launch's 27 arguments once a block instead of once every UNROLL steps. That marshalling (0.23 ms for a launch
+of 19 ndarrays on the 2-core CPU) had held the CUDA step at 9-19 k steps/s whatever H, depending on the host;
+with the graph the H200 ran 27 / 27 / 17.6 k steps/s at H = 8 / 16 / 32, 1.9-3.0x the launch path in the same
+session (kernels_h100.md). The energies are summed on the device (``energy_kernel``).
 
 Taichi 1.7.4 parallelises only top-level loops (a ti.loop_config(serialize=True) outer time loop would run its
 inner loops serially too) and offers no CUDA-graph capture of launches, so unrolled top-level loops put several
