@@ -1,7 +1,7 @@
 """Where the Warp CUDA step's time goes: its parts timed alone, and register-capped copies of the whole step.
 
     python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80] [--threads 128,256]
-        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--steps-only]
+        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--order rcm|hilbert|hilbertW] [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
 - ``stream``: the state (u_{n+1/2}, v) read and written once, nothing else (the step's floor: 4 x 3N x nh x 2 x 8 B);
@@ -18,7 +18,10 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
   harmonic) pair, each walking every L-th block of the node, their forces summed by warp shuffles and the update
   run by the first (``lanes_kernel``); each at every block size asked. Every step variant's state after one step
-  is compared with the product's ("diff vs step").
+  is compared with the product's ("diff vs step"). ``--order hilbert``: every kernel on nodes numbered along a
+  Hilbert curve through their (r, z) (compact patches: a 14-node thread block at H = 8 reads 41 distinct nodes'
+  state on the default wheelset against 81 in the product's RCM order), ``hilbertW`` then sorted by block count
+  in windows of W (``hilbert_order``); compare with a run of the default order in the same call.
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
 every thread although a node's threads load them as one broadcast, so this overstates the L1 traffic); the
@@ -34,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -398,6 +402,53 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     return rows, sizes
 
 
+def hilbert_order(nodes: np.ndarray, window: int = 1, bits: int = 16) -> np.ndarray:
+    """A node permutation (new -> old) along the Hilbert curve through the nodes' (r, z), so that a thread
+    block's nodes form a compact patch (fewer distinct neighbours than an RCM stripe of as many nodes), then, as
+    ``operators.node_order``, nodes with more blocks first within windows of ``window`` (1: none)."""
+    xy = nodes[:, :2] - nodes[:, :2].min(axis=0)
+    x, y = (np.round(xy / xy.max() * (2**bits - 1)).astype(np.int64).T)
+    d = np.zeros_like(x)
+    n = 1 << bits
+    s = n >> 1
+    while s:
+        rx, ry = (x & s) > 0, (y & s) > 0
+        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        flip = ~ry & rx
+        x[flip], y[flip] = n - 1 - x[flip], n - 1 - y[flip]
+        swap = ~ry
+        x[swap], y[swap] = y[swap], x[swap].copy()
+        s >>= 1
+    curve = np.argsort(d, kind="stable")
+    if window <= 1:
+        return curve
+    return curve[np.lexsort((-NODE_BLOCKS["count"][curve], np.arange(len(curve)) // window))]
+
+
+NODE_BLOCKS: dict = {}  # "count": blocks a node (model order), set by use_order
+
+
+def use_order(model, name: str) -> None:
+    """Point ``operators.node_order`` (read by ``NodeTables.of``) at the order ``name``: "rcm" (the product's),
+    "hilbert" or "hilbertW" (Hilbert, then block count within windows of W)."""
+    if name == "rcm":
+        operators.node_order = PRODUCT_ORDER
+        return
+    window = int(name[len("hilbert"):] or 1)
+    if not name.startswith("hilbert") or window < 1:
+        raise ValueError(f"order: expected rcm, hilbert or hilbertW (W >= 1), got {name!r}")
+    A = model.A.tocsr()
+    N = A.shape[0] // 3
+    G = sp.csr_array((np.ones(A.nnz), (np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)) // 3, A.indices // 3)),
+                     shape=(N, N))
+    NODE_BLOCKS["count"] = np.diff(G.indptr)
+    order = hilbert_order(model.mesh.nodes, window)
+    operators.node_order = lambda tab, window=None: order
+
+
+PRODUCT_ORDER = operators.node_order
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mesh", default=".bench/default.npz")
@@ -413,6 +464,7 @@ def main(argv=None) -> int:
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--window", type=int, default=None,
                    help="node-order window (operators.NODE_WINDOW; 1 = plain reverse Cuthill-McKee)")
+    p.add_argument("--order", default="rcm", help="node order: rcm (the product's), hilbert, hilbertW (hilbert_order)")
     p.add_argument("--steps", type=int, default=STEPS, help="launches a graph")
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--out")
@@ -430,6 +482,7 @@ def main(argv=None) -> int:
     if a.window is not None:
         operators.NODE_WINDOW = a.window
     model, dtc = load_model(a.mesh)
+    use_order(model, a.order)
     caps = [int(x) for x in a.caps.split(",") if x]
     threads = [int(x) for x in a.threads.split(",")]
     chunks = [int(x) for x in a.chunks.split(",") if x]
@@ -437,7 +490,7 @@ def main(argv=None) -> int:
     bw = copy_bandwidth("cuda:0" if a.device == "cuda" else "cpu")
     dev = wp.get_device("cuda:0" if a.device == "cuda" else "cpu")
     lines = [f"# Anatomy of the Warp CUDA step, default wheelset ({model.n} dofs), 300 km/h", "",
-             f"node-order window: {operators.NODE_WINDOW}", "",
+             f"node order: {a.order}; window (rcm): {operators.NODE_WINDOW}", "",
              f"device: {dev.name}, {dev.sm_count} SMs; copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
              f"graphs of {STEPS} launches; times are per launch (one step)", "",
              "| H | part | threads | us | GB/s of its counted bytes | % of copy | GB/s gathered | diff vs step |",

@@ -65,3 +65,29 @@ def test_step_anatomy_one_lane_kernel_is_the_step(damping):
         out.append(np.concatenate([x.numpy() for x in dst]))
     assert dim % 128 and np.abs(out[0]).max() > 0
     assert np.abs(out[1] - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
+
+
+def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
+    """step_anatomy.hilbert_order: on a 4 x 4 grid the curve's unit steps from a corner; ``use_order`` points the
+    node tables at it (a permutation, windows sorted by block count) and "rcm" gives the product's order back."""
+    import numpy as np
+    import step_anatomy
+
+    from flexwheel.kernels import make_integrator, operators
+    from flexwheel.kernels import verify as V
+
+    g = np.array([[x, y] for x in range(4) for y in range(4)], float)
+    o = step_anatomy.hilbert_order(g, bits=2)
+    assert sorted(o) == list(range(16)) and np.all(np.abs(np.diff(g[o], axis=0)).sum(axis=1) == 1)
+    assert g[o[0]].tolist() == [0, 0] and g[o[-1]].tolist() == [3, 0]
+    monkeypatch.setattr(operators, "node_order", operators.node_order)
+    model = V.verification_model(0.08, 2)
+    step_anatomy.use_order(model, "hilbert8")
+    nodes = make_integrator(model, 100.0, 1, backend="warp")._b.nodes
+    assert sorted(nodes.order) == list(range(model.mesh.nodes.shape[0]))
+    blocks = np.diff(nodes.bptr)
+    assert all(np.all(np.diff(w) <= 0) for w in np.split(blocks, np.arange(8, len(blocks), 8)))
+    step_anatomy.use_order(model, "rcm")
+    assert operators.node_order is step_anatomy.PRODUCT_ORDER
+    with pytest.raises(ValueError, match="order"):
+        step_anatomy.use_order(model, "morton")
