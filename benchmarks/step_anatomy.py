@@ -402,10 +402,10 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     return rows, sizes
 
 
-def hilbert_order(nodes: np.ndarray, window: int = 1, bits: int = 16) -> np.ndarray:
+def hilbert_order(nodes: np.ndarray, blocks=None, window: int = 1, bits: int = 16) -> np.ndarray:
     """A node permutation (new -> old) along the Hilbert curve through the nodes' (r, z), so that a thread
     block's nodes form a compact patch (fewer distinct neighbours than an RCM stripe of as many nodes), then, as
-    ``operators.node_order``, nodes with more blocks first within windows of ``window`` (1: none)."""
+    ``operators.node_order``, nodes with more ``blocks`` (a count per node) first within windows of ``window``."""
     xy = nodes[:, :2] - nodes[:, :2].min(axis=0)
     x, y = (np.round(xy / xy.max() * (2**bits - 1)).astype(np.int64).T)
     d = np.zeros_like(x)
@@ -422,10 +422,7 @@ def hilbert_order(nodes: np.ndarray, window: int = 1, bits: int = 16) -> np.ndar
     curve = np.argsort(d, kind="stable")
     if window <= 1:
         return curve
-    return curve[np.lexsort((-NODE_BLOCKS["count"][curve], np.arange(len(curve)) // window))]
-
-
-NODE_BLOCKS: dict = {}  # "count": blocks a node (model order), set by use_order
+    return curve[np.lexsort((-np.asarray(blocks)[curve], np.arange(len(curve)) // window))]
 
 
 def use_order(model, name: str) -> None:
@@ -441,8 +438,7 @@ def use_order(model, name: str) -> None:
     N = A.shape[0] // 3
     G = sp.csr_array((np.ones(A.nnz), (np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)) // 3, A.indices // 3)),
                      shape=(N, N))
-    NODE_BLOCKS["count"] = np.diff(G.indptr)
-    order = hilbert_order(model.mesh.nodes, window)
+    order = hilbert_order(model.mesh.nodes, np.diff(G.indptr), window)
     operators.node_order = lambda tab, window=None: order
 
 
