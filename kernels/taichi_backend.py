@@ -167,7 +167,6 @@ def _make_kernel(unroll: int):
 
 
 _KERNELS: dict = {}
-_STARTS = {f"j{j0}": j0 for j0 in range(0, BLOCK, UNROLL)}  # a block's dispatches: graph argument -> first step
 
 
 def _symbol(name, value):
@@ -253,7 +252,7 @@ class TaichiBackend:
         """n x UNROLL steps as one run of a compiled ti.graph (UNROLL is even: it ends on the buffers it started
         from), one graph per n, compiled at its first use (a run meets full blocks and its output segments)."""
         values = {f"x{q}": v for q, v in enumerate(self._args())}
-        starts = dict(list(_STARTS.items())[:n])
+        starts = {f"j{j0}": j0 for j0 in range(0, n * UNROLL, UNROLL)}  # graph argument -> a dispatch's first step
         if n not in self.graphs:
             g = ti.graph.GraphBuilder()
             args = [_symbol(name, v) for name, v in values.items()]
