@@ -1,7 +1,7 @@
 """Where the Warp CUDA step's time goes: its parts timed alone, and register-capped copies of the whole step.
 
     python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80] [--threads 128,256]
-        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--order rcm|hilbert|hilbertW] [--steps-only]
+        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9] [--order rcm|hilbert|hilbertW] [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
 - ``stream``: the state (u_{n+1/2}, v) read and written once, nothing else (the step's floor: 4 x 3N x nh x 2 x 8 B);
@@ -21,7 +21,9 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   is compared with the product's ("diff vs step"). ``--order hilbert``: every kernel on nodes numbered along a
   Hilbert curve through their (r, z) (compact patches: a 14-node thread block at H = 8 reads 41 distinct nodes'
   state on the default wheelset against 81 in the product's RCM order), ``hilbertW`` then sorted by block count
-  in windows of W (``hilbert_order``); compare with a run of the default order in the same call.
+  in windows of W (``hilbert_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
+  the neighbours' state staged in shared memory a thread block of P nodes x kc harmonics (``warp_tiled``; its
+  patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17).
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
 every thread although a node's threads load them as one broadcast, so this overstates the L1 traffic); the
@@ -315,7 +317,7 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
 
 
 def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
-            parts_alone=True, lanes=()) -> tuple[list[dict], dict]:
+            parts_alone=True, lanes=(), tiled=()) -> tuple[list[dict], dict]:
     if lanes and device == "cpu":
         raise ValueError("step_anatomy: the lanes variants need CUDA (warp shuffles; a CPU thread has no warp)")
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -370,6 +372,19 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
                           inputs=[j, nh, dim, chunk, tb, *b._step_inputs(j, bufs[p], bufs[1 - p])[2:]])
             return launch
         parts[f"chunked x{per_sm}"] = make_chunked
+    for P, kc in tiled:
+        def make_tiled(tb, P=P, kc=kc):
+            import warp_tiled
+
+            tl = warp_tiled.tiles(nt.bptr, nt.bcol, nh, P, kc)
+            arrs = [wp.array(x, dtype=wp.int32, device=b.device) for x in (tl.hptr, tl.halo, tl.local)]
+
+            def launch(j, p):
+                wp.launch(warp_tiled.tiled_kernel, dim=tl.n_patches * tl.n_chunks * tl.threads, block_dim=tl.threads,
+                          inputs=[N, P, tl.kc, tl.threads, tl.n_chunks, *arrs,
+                                  *b._step_inputs(j, bufs[p], bufs[1 - p])])
+            return launch
+        parts[f"tiled {P}x{kc}"] = make_tiled
     for L in lanes:
         def make_lanes(tb, kernel=lanes_kernel(L), L=L):
             def launch(j, p):
@@ -394,7 +409,7 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
                 diff = None if name in ("stream", "update", "force") else float(
                     np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max())
                 s = graph_time(make(tb), b.device, steps, reps)
-            except RuntimeError as e:  # e.g. too many registers for this block size: reported, the sweep goes on
+            except (RuntimeError, ValueError) as e:  # too many registers, a halo too big: reported, the sweep goes on
                 print(f"H={H} {name:>11} @{tb}: not run: {e}", flush=True)
                 continue
             rows.append(dict(H=H, part=name, threads=tb, us=s * 1e6, steps_per_s=1.0 / s, diff=diff))
@@ -456,6 +471,8 @@ def main(argv=None) -> int:
     p.add_argument("--widths", default="", help="step variants: " + ", ".join(WIDTHS) + " (module docstring)")
     p.add_argument("--lanes", default="", help="steps with L threads a (node, harmonic) pair, comma-separated "
                    "powers of two (e.g. 2,4); CUDA only")
+    p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
+                   "of P nodes x chunks of kc harmonics, comma-separated PxKC (e.g. 14x9; benchmarks/warp_tiled.py)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--window", type=int, default=None,
@@ -470,6 +487,12 @@ def main(argv=None) -> int:
         p.error("--lanes needs --device cuda (the lanes variants sum over a pair's threads with warp shuffles)")
     if any(L < 2 or L > 32 or L & (L - 1) for L in lanes):
         p.error("--lanes: powers of two from 2 to 32")
+    try:
+        tiled = [tuple(int(v) for v in x.split("x")) for x in a.tiles.split(",") if x]
+    except ValueError:
+        p.error(f"--tiles: expected PxKC pairs such as 14x9, got {a.tiles!r}")
+    if any(len(x) != 2 or min(x) < 1 for x in tiled):
+        p.error(f"--tiles: expected PxKC pairs of positive integers such as 14x9, got {a.tiles!r}")
     wp.config.quiet = True
     wp.init()
     if a.device == "cuda" and not wp.is_cuda_available():
@@ -494,7 +517,7 @@ def main(argv=None) -> int:
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
         r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only,
-                       lanes)
+                       lanes, tiled)
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]

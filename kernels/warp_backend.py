@@ -63,17 +63,10 @@ def put(x: F, o: int, y: wp.float64): ...
 
 
 @wp.func
-def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
+def block_apply(b: int, h: wp.float64, h2: wp.float64, bval: F, x: vec6d):
     """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
-    S rt tr tz zt) on its neighbour's cos/sin 3-vectors, harmonic k."""
-    o = 6 * nh * ldi(bcol, b) + k
+    S rt tr tz zt) on its neighbour's state x = [r cos, r sin, theta cos, theta sin, z cos, z sin]."""
     q = 12 * b
-    xrc = ld(x, o)
-    xrs = ld(x, o + nh)
-    xtc = ld(x, o + 2 * nh)
-    xts = ld(x, o + 3 * nh)
-    xzc = ld(x, o + 4 * nh)
-    xzs = ld(x, o + 5 * nh)
     drr = ld(bval, q) + h2 * ld(bval, q + 5)
     arz = ld(bval, q + 1)
     azr = ld(bval, q + 2)
@@ -83,9 +76,17 @@ def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I,
     str_ = h * ld(bval, q + 9)
     stz = h * ld(bval, q + 10)
     szt = h * ld(bval, q + 11)
-    return vec6d(drr * xrc + arz * xzc + srt * xts, dtt * xtc + str_ * xrs + stz * xzs,
-                 azr * xrc + dzz * xzc + szt * xts, drr * xrs + arz * xzs - srt * xtc,
-                 dtt * xts - str_ * xrc - stz * xzc, azr * xrs + dzz * xzs - szt * xtc)
+    return vec6d(drr * x[0] + arz * x[4] + srt * x[3], dtt * x[2] + str_ * x[1] + stz * x[5],
+                 azr * x[0] + dzz * x[4] + szt * x[3], drr * x[1] + arz * x[5] - srt * x[2],
+                 dtt * x[3] - str_ * x[0] - stz * x[4], azr * x[1] + dzz * x[5] - szt * x[2])
+
+
+@wp.func
+def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
+    """``block_apply`` on the neighbour's state read from x (flat (dof, cos/sin, harmonic)), harmonic k."""
+    o = 6 * nh * ldi(bcol, b) + k
+    return block_apply(b, h, h2, bval, vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh),
+                                             ld(x, o + 4 * nh), ld(x, o + 5 * nh)))
 
 
 @wp.func

@@ -91,3 +91,78 @@ def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
     assert operators.node_order is step_anatomy.PRODUCT_ORDER
     with pytest.raises(ValueError, match="order"):
         step_anatomy.use_order(model, "morton")
+
+
+def test_tiles_map_every_block_to_its_patch_halo():
+    """warp_tiled.tiles: each block's local column points at its own column in its patch's halo, the halo holds
+    exactly the columns the patch reads, thread blocks are whole warps; a halo too big for the tile is refused."""
+    import numpy as np
+    import warp_tiled
+
+    from flexwheel.kernels import make_integrator
+    from flexwheel.kernels import verify as V
+
+    model = V.verification_model(0.08, 2)
+    nt = make_integrator(model, 100.0, 3, backend="warp")._b.nodes
+    tl = warp_tiled.tiles(nt.bptr, nt.bcol, 4, 5, 3)
+    N = len(nt.bptr) - 1
+    assert (tl.threads, tl.n_chunks, tl.n_patches) == (32, 2, -(-N // 5))
+    for p in range(tl.n_patches):
+        s, e = nt.bptr[5 * p], nt.bptr[min(N, 5 * p + 5)]
+        halo = tl.halo[tl.hptr[p]:tl.hptr[p + 1]]
+        assert np.array_equal(halo, np.unique(nt.bcol[s:e]))
+        assert np.array_equal(halo[tl.local[s:e]], nt.bcol[s:e])
+    with pytest.raises(ValueError, match="shared tile"):
+        warp_tiled.tiles(nt.bptr, nt.bcol, 33, N, 33)
+
+
+@pytest.mark.parametrize("damping", [None, (50.0, 1e-8)])
+def test_tiled_step_is_the_step_on_the_cpu(monkeypatch, damping):
+    """The shared-memory step (each CPU thread stages its patch's whole halo, as the GPU's threads do together)
+    gives the product's state after one step bit for bit, with two chunk widths (harmonics split 2 + 2 and
+    3 + 1), on a quadratic mesh in Hilbert order, with and without stiffness damping."""
+    import numpy as np
+    import step_anatomy
+    import warp_tiled
+
+    from flexwheel.kernels import make_integrator, operators
+    from flexwheel.kernels import verify as V
+    from flexwheel.kernels.warp_backend import step_kernel
+
+    monkeypatch.setattr(operators, "node_order", operators.node_order)
+    model = V.verification_model(0.08, 2)
+    step_anatomy.use_order(model, "hilbert")
+    it = make_integrator(model, V.omega_of(model, 300.0), 3, backend="warp", damping=damping)
+    rng = np.random.default_rng(3)
+    it.set_state(rng.standard_normal((4, 2, model.n)) * 1e-6, rng.standard_normal((4, 2, model.n)) * 1e-3)
+    b = it._b
+    src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
+    out = []
+    for P, kc in ((0, 0), (5, 2), (3, 3)):
+        for x in dst:
+            x.zero_()
+        if P == 0:
+            wp.launch(step_kernel, dim=b.tab.n_nodes * b.tab.nh, inputs=b._step_inputs(0, src, dst), device=b.device)
+        else:
+            tl = warp_tiled.tiles(b.nodes.bptr, b.nodes.bcol, b.tab.nh, P, kc)
+            arrs = [wp.array(x, dtype=wp.int32, device=b.device) for x in (tl.hptr, tl.halo, tl.local)]
+            wp.launch(warp_tiled.tiled_kernel, dim=tl.n_patches * tl.n_chunks * tl.threads, device=b.device,
+                      inputs=[b.tab.n_nodes, P, tl.kc, tl.threads, tl.n_chunks, *arrs, *b._step_inputs(0, src, dst)])
+        out.append(np.concatenate([x.numpy() for x in dst]))
+    assert np.abs(out[0]).max() > 0
+    assert np.array_equal(out[1], out[0]) and np.array_equal(out[2], out[0])
+
+
+def test_tiled_kernel_compiles_for_sm90_with_its_shared_tile(tmp_path):
+    """NVRTC, sm_90: the kernel declares the CAP-double shared tile and its two barriers, within 128 registers."""
+    import kernel_resources as kr
+    import warp_tiled
+
+    wp.init()
+    if 90 not in wp.get_cuda_supported_archs():
+        pytest.skip("this Warp build cannot compile for sm_90")
+    ptx = wp.compile_aot_module(warp_tiled, arch=90, module_dir=tmp_path / "ptx", use_ptx=True)[0].read_text()
+    assert f"tile[{8 * warp_tiled.CAP}]" in ptx and ptx.count("bar.sync") == 2
+    cubins = wp.compile_aot_module(warp_tiled, arch=90, module_dir=tmp_path / "cubin", use_ptx=False)
+    regs = [r["registers"] for c in cubins for r in kr.cubin_resources(Path(c)).values()]
+    assert regs and max(regs) <= 128
