@@ -108,13 +108,14 @@ def main(argv=None) -> int:
     wp.init()
     sys.path.insert(0, str(Path(__file__).parent))
     import warp_split
+    import warp_tiled
 
     import flexwheel.kernels.warp_backend as fused
 
     print(f"Warp {wp.config.version}, sm_{args.arch}; warps/SM at 256 | 128 threads a block (64 K registers an SM)\n")
     print("| module | kernel | registers | stack (B) | warps/SM (256) | warps/SM (128) |\n|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as d:
-        for mod in (fused, warp_split):
+        for mod in (fused, warp_split, warp_tiled):
             for cubin in wp.compile_aot_module(mod, arch=args.arch, module_dir=d, use_ptx=False):
                 for name, r in sorted(cubin_resources(Path(cubin)).items()):
                     kernel = name.split("_cuda_kernel_forward")[0].rsplit("_", 1)[0]
