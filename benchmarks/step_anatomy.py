@@ -39,7 +39,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -446,15 +445,11 @@ def use_order(model, name: str) -> None:
     if name == "rcm":
         operators.node_order = PRODUCT_ORDER
         return
-    window = int(name[len("hilbert"):] or 1)
-    if not name.startswith("hilbert") or window < 1:
+    tail = name[len("hilbert"):]
+    if not name.startswith("hilbert") or not (tail == "" or tail.isdigit() and int(tail) >= 1):
         raise ValueError(f"order: expected rcm, hilbert or hilbertW (W >= 1), got {name!r}")
-    A = model.A.tocsr()
-    N = A.shape[0] // 3
-    G = sp.csr_array((np.ones(A.nnz), (np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)) // 3, A.indices // 3)),
-                     shape=(N, N))
-    order = hilbert_order(model.mesh.nodes, np.diff(G.indptr), window)
-    operators.node_order = lambda tab, window=None: order
+    operators.node_order = lambda tab, window=None: hilbert_order(
+        model.mesh.nodes, np.diff(operators.node_graph(tab).indptr), int(tail or 1))
 
 
 PRODUCT_ORDER = operators.node_order

@@ -127,6 +127,13 @@ AXIAL = (2, 5)
 NODE_WINDOW = 64
 
 
+def node_graph(tab: "StepTables") -> sp.csr_array:
+    """The (N, N) node graph of A, C, S (a node's row lists its neighbours, itself included: its blocks)."""
+    N = tab.n_nodes
+    rows = np.repeat(np.arange(3 * N), np.diff(tab.indptr)) // 3
+    return sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))  # duplicates summed
+
+
 def node_order(tab: "StepTables", window: int | None = None) -> np.ndarray:
     """A node permutation (new -> old) for the node-block kernels: reverse Cuthill-McKee of the node graph, so
     that coupled nodes are close, then within each window of ``window`` nodes (``NODE_WINDOW``) the nodes
@@ -138,8 +145,7 @@ def node_order(tab: "StepTables", window: int | None = None) -> np.ndarray:
 
     N = tab.n_nodes
     w = NODE_WINDOW if window is None else int(window)
-    rows = np.repeat(np.arange(3 * N), np.diff(tab.indptr)) // 3
-    G = sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))  # duplicates summed
+    G = node_graph(tab)
     rcm = reverse_cuthill_mckee(G, symmetric_mode=True).astype(np.int64)
     blocks = np.diff(G.indptr)[rcm]  # a node's neighbours (itself included) = its blocks
     return rcm[np.lexsort((-blocks, np.arange(N) // max(w, 1)))]  # by window, then more blocks first (stable)
