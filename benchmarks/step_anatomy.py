@@ -1,7 +1,8 @@
 """Where the Warp CUDA step's time goes: its parts timed alone, and register-capped copies of the whole step.
 
     python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80] [--threads 128,256]
-        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9] [--order rcm|hilbert|hilbertW] [--steps-only]
+        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9,14x9b] [--order rcm|hilbert|hilbertW]
+        [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
 - ``stream``: the state (u_{n+1/2}, v) read and written once, nothing else (the step's floor: 4 x 3N x nh x 2 x 8 B);
@@ -23,7 +24,8 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   state on the default wheelset against 81 in the product's RCM order), ``hilbertW`` then sorted by block count
   in windows of W (``hilbert_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
   the neighbours' state staged in shared memory a thread block of P nodes x kc harmonics (``warp_tiled``; its
-  patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17).
+  patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17); ``tiled PxKCb``: the patch's block values
+  staged in the tile too (``warp_tiled.tiles(blocks=True)``).
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
 every thread although a node's threads load them as one broadcast, so this overstates the L1 traffic); the
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -371,19 +374,19 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
                           inputs=[j, nh, dim, chunk, tb, *b._step_inputs(j, bufs[p], bufs[1 - p])[2:]])
             return launch
         parts[f"chunked x{per_sm}"] = make_chunked
-    for P, kc in tiled:
-        def make_tiled(tb, P=P, kc=kc):
+    for P, kc, staged in tiled:
+        def make_tiled(tb, P=P, kc=kc, staged=staged):
             import warp_tiled
 
-            tl = warp_tiled.tiles(nt.bptr, nt.bcol, nh, P, kc)
+            tl = warp_tiled.tiles(nt.bptr, nt.bcol, nh, P, kc, staged)
             arrs = [wp.array(x, dtype=wp.int32, device=b.device) for x in (tl.hptr, tl.halo, tl.local)]
 
             def launch(j, p):
                 wp.launch(warp_tiled.tiled_kernel, dim=tl.n_patches * tl.n_chunks * tl.threads, block_dim=tl.threads,
-                          inputs=[N, P, tl.kc, tl.threads, tl.n_chunks, *arrs,
+                          inputs=[N, P, tl.kc, tl.threads, tl.n_chunks, int(tl.blocks), *arrs,
                                   *b._step_inputs(j, bufs[p], bufs[1 - p])])
             return launch
-        parts[f"tiled {P}x{kc}"] = make_tiled
+        parts[f"tiled {P}x{kc}{'b' if staged else ''}"] = make_tiled
     for L in lanes:
         def make_lanes(tb, kernel=lanes_kernel(L), L=L):
             def launch(j, p):
@@ -467,7 +470,8 @@ def main(argv=None) -> int:
     p.add_argument("--lanes", default="", help="steps with L threads a (node, harmonic) pair, comma-separated "
                    "powers of two (e.g. 2,4); CUDA only")
     p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
-                   "of P nodes x chunks of kc harmonics, comma-separated PxKC (e.g. 14x9; benchmarks/warp_tiled.py)")
+                   "of P nodes x chunks of kc harmonics, comma-separated PxKC, PxKCb to stage the block values too "
+                   "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--window", type=int, default=None,
@@ -482,12 +486,10 @@ def main(argv=None) -> int:
         p.error("--lanes needs --device cuda (the lanes variants sum over a pair's threads with warp shuffles)")
     if any(L < 2 or L > 32 or L & (L - 1) for L in lanes):
         p.error("--lanes: powers of two from 2 to 32")
-    try:
-        tiled = [tuple(int(v) for v in x.split("x")) for x in a.tiles.split(",") if x]
-    except ValueError:
-        p.error(f"--tiles: expected PxKC pairs such as 14x9, got {a.tiles!r}")
-    if any(len(x) != 2 or min(x) < 1 for x in tiled):
-        p.error(f"--tiles: expected PxKC pairs of positive integers such as 14x9, got {a.tiles!r}")
+    specs = [re.fullmatch(r"([1-9][0-9]*)x([1-9][0-9]*)(b?)", x) for x in a.tiles.split(",") if x]
+    if not all(specs):
+        p.error(f"--tiles: expected PxKC or PxKCb of positive integers such as 14x9 or 14x9b, got {a.tiles!r}")
+    tiled = [(int(m[1]), int(m[2]), m[3] == "b") for m in specs]
     wp.config.quiet = True
     wp.init()
     if a.device == "cuda" and not wp.is_cuda_available():

@@ -63,22 +63,30 @@ def put(x: F, o: int, y: wp.float64): ...
 
 
 @wp.func
+def block_values_apply(h: wp.float64, h2: wp.float64, a_rr: wp.float64, a_rz: wp.float64, a_zr: wp.float64,
+                       a_zz: wp.float64, a_tt: wp.float64, c_rr: wp.float64, c_tt: wp.float64, c_zz: wp.float64,
+                       s_rt: wp.float64, s_tr: wp.float64, s_tz: wp.float64, s_zt: wp.float64, x: vec6d):
+    """A node block's part of K_h [P~; P-] from its 12 values (``operators.BLOCK_ENTRIES``, in order) on its
+    neighbour's state x = [r cos, r sin, theta cos, theta sin, z cos, z sin]."""
+    drr = a_rr + h2 * c_rr
+    dzz = a_zz + h2 * c_zz
+    dtt = a_tt + h2 * c_tt
+    srt = h * s_rt
+    str_ = h * s_tr
+    stz = h * s_tz
+    szt = h * s_zt
+    return vec6d(drr * x[0] + a_rz * x[4] + srt * x[3], dtt * x[2] + str_ * x[1] + stz * x[5],
+                 a_zr * x[0] + dzz * x[4] + szt * x[3], drr * x[1] + a_rz * x[5] - srt * x[2],
+                 dtt * x[3] - str_ * x[0] - stz * x[4], a_zr * x[1] + dzz * x[5] - szt * x[2])
+
+
+@wp.func
 def block_apply(b: int, h: wp.float64, h2: wp.float64, bval: F, x: vec6d):
-    """Node block b's part of K_h [P~; P-] (values ``operators.BLOCK_ENTRIES``: A rr rz zr zz tt, C rr tt zz,
-    S rt tr tz zt) on its neighbour's state x = [r cos, r sin, theta cos, theta sin, z cos, z sin]."""
+    """``block_values_apply`` with node block b's values read from bval (12 consecutive values a block)."""
     q = 12 * b
-    drr = ld(bval, q) + h2 * ld(bval, q + 5)
-    arz = ld(bval, q + 1)
-    azr = ld(bval, q + 2)
-    dzz = ld(bval, q + 3) + h2 * ld(bval, q + 7)
-    dtt = ld(bval, q + 4) + h2 * ld(bval, q + 6)
-    srt = h * ld(bval, q + 8)
-    str_ = h * ld(bval, q + 9)
-    stz = h * ld(bval, q + 10)
-    szt = h * ld(bval, q + 11)
-    return vec6d(drr * x[0] + arz * x[4] + srt * x[3], dtt * x[2] + str_ * x[1] + stz * x[5],
-                 azr * x[0] + dzz * x[4] + szt * x[3], drr * x[1] + arz * x[5] - srt * x[2],
-                 dtt * x[3] - str_ * x[0] - stz * x[4], azr * x[1] + dzz * x[5] - szt * x[2])
+    return block_values_apply(h, h2, ld(bval, q), ld(bval, q + 1), ld(bval, q + 2), ld(bval, q + 3), ld(bval, q + 4),
+                              ld(bval, q + 5), ld(bval, q + 6), ld(bval, q + 7), ld(bval, q + 8), ld(bval, q + 9),
+                              ld(bval, q + 10), ld(bval, q + 11), x)
 
 
 @wp.func

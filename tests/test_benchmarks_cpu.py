@@ -95,7 +95,8 @@ def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
 
 def test_tiles_map_every_block_to_its_patch_halo():
     """warp_tiled.tiles: each block's local column points at its own column in its patch's halo, the halo holds
-    exactly the columns the patch reads, thread blocks are whole warps; a halo too big for the tile is refused."""
+    exactly the columns the patch reads, thread blocks are whole warps; a halo too big for the tile is refused, and
+    with ``blocks`` a halo that fits but not with the patch's block values."""
     import numpy as np
     import warp_tiled
 
@@ -106,7 +107,7 @@ def test_tiles_map_every_block_to_its_patch_halo():
     nt = make_integrator(model, 100.0, 3, backend="warp")._b.nodes
     tl = warp_tiled.tiles(nt.bptr, nt.bcol, 4, 5, 3)
     N = len(nt.bptr) - 1
-    assert (tl.threads, tl.n_chunks, tl.n_patches) == (32, 2, -(-N // 5))
+    assert (tl.threads, tl.n_chunks, tl.n_patches, tl.blocks) == (32, 2, -(-N // 5), False)
     for p in range(tl.n_patches):
         s, e = nt.bptr[5 * p], nt.bptr[min(N, 5 * p + 5)]
         halo = tl.halo[tl.hptr[p]:tl.hptr[p + 1]]
@@ -114,13 +115,17 @@ def test_tiles_map_every_block_to_its_patch_halo():
         assert np.array_equal(halo[tl.local[s:e]], nt.bcol[s:e])
     with pytest.raises(ValueError, match="shared tile"):
         warp_tiled.tiles(nt.bptr, nt.bcol, 33, N, 33)
+    assert 6 * N <= warp_tiled.CAP < 6 * N + 12 * len(nt.bcol)
+    assert warp_tiled.tiles(nt.bptr, nt.bcol, 33, 5, 3, blocks=True).blocks
+    warp_tiled.tiles(nt.bptr, nt.bcol, 33, N, 1)
+    with pytest.raises(ValueError, match=f"{len(nt.bcol)} node blocks' values.*no block staging"):
+        warp_tiled.tiles(nt.bptr, nt.bcol, 33, N, 1, blocks=True)
 
 
-@pytest.mark.parametrize("damping", [None, (50.0, 1e-8)])
-def test_tiled_step_is_the_step_on_the_cpu(monkeypatch, damping):
-    """The shared-memory step (each CPU thread stages its patch's whole halo, as the GPU's threads do together)
-    gives the product's state after one step bit for bit, with two chunk widths (harmonics split 2 + 2 and
-    3 + 1), on a quadratic mesh in Hilbert order, with and without stiffness damping."""
+def tiled_steps(monkeypatch, damping, variants, module=None):
+    """States after one step from the same random state on a quadratic mesh in Hilbert order (the product's order
+    restored after the test): the product's, then ``module``'s (default warp_tiled) tiled step for each (P, kc,
+    blocks) of variants; and the node tables."""
     import numpy as np
     import step_anatomy
     import warp_tiled
@@ -129,6 +134,7 @@ def test_tiled_step_is_the_step_on_the_cpu(monkeypatch, damping):
     from flexwheel.kernels import verify as V
     from flexwheel.kernels.warp_backend import step_kernel
 
+    module = module or warp_tiled
     monkeypatch.setattr(operators, "node_order", operators.node_order)
     model = V.verification_model(0.08, 2)
     step_anatomy.use_order(model, "hilbert")
@@ -138,19 +144,53 @@ def test_tiled_step_is_the_step_on_the_cpu(monkeypatch, damping):
     b = it._b
     src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
     out = []
-    for P, kc in ((0, 0), (5, 2), (3, 3)):
+    for P, kc, blocks in [(0, 0, False)] + variants:
         for x in dst:
             x.zero_()
         if P == 0:
             wp.launch(step_kernel, dim=b.tab.n_nodes * b.tab.nh, inputs=b._step_inputs(0, src, dst), device=b.device)
         else:
-            tl = warp_tiled.tiles(b.nodes.bptr, b.nodes.bcol, b.tab.nh, P, kc)
+            tl = module.tiles(b.nodes.bptr, b.nodes.bcol, b.tab.nh, P, kc, blocks)
             arrs = [wp.array(x, dtype=wp.int32, device=b.device) for x in (tl.hptr, tl.halo, tl.local)]
-            wp.launch(warp_tiled.tiled_kernel, dim=tl.n_patches * tl.n_chunks * tl.threads, device=b.device,
-                      inputs=[b.tab.n_nodes, P, tl.kc, tl.threads, tl.n_chunks, *arrs, *b._step_inputs(0, src, dst)])
-        out.append(np.concatenate([x.numpy() for x in dst]))
+            wp.launch(module.tiled_kernel, dim=tl.n_patches * tl.n_chunks * tl.threads, device=b.device,
+                      inputs=[b.tab.n_nodes, P, tl.kc, tl.threads, tl.n_chunks, int(tl.blocks), *arrs,
+                              *b._step_inputs(0, src, dst)])
+        out.append(np.stack([x.numpy() for x in dst]))
+    return out, b.nodes
+
+
+@pytest.mark.parametrize("damping", [None, (50.0, 1e-8)])
+def test_tiled_step_is_the_step_on_the_cpu(monkeypatch, damping):
+    """The shared-memory step (each CPU thread stages its patch's whole halo, as the GPU's threads do together)
+    gives the product's state after one step bit for bit, with two chunk widths (harmonics split 2 + 2 and
+    3 + 1), its patch's block values staged in the tile too or not, on a quadratic mesh in Hilbert order, with and
+    without stiffness damping."""
+    import numpy as np
+
+    out, _ = tiled_steps(monkeypatch, damping, [(5, 2, False), (3, 3, False), (5, 2, True), (3, 3, True)])
     assert np.abs(out[0]).max() > 0
-    assert np.array_equal(out[1], out[0]) and np.array_equal(out[2], out[0])
+    assert all(np.array_equal(x, out[0]) for x in out[1:])
+
+
+def test_tiled_step_reads_the_staged_block_values(monkeypatch, tmp_path):
+    """A copy of warp_tiled whose threads read the staged block values one place off in the tile: its staged step
+    differs from the product's in every patch (each patch's blocks come from the tile, not global memory), its
+    unstaged step (stage_blocks = 0) is still the product's bit for bit."""
+    import importlib
+
+    import numpy as np
+    import warp_tiled
+
+    src = Path(warp_tiled.__file__).read_text()
+    assert src.count("bo = size - v0\n") == 1
+    (tmp_path / "warp_tiled_off.py").write_text(src.replace("bo = size - v0\n", "bo = size - v0 + 1\n"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    off = importlib.import_module("warp_tiled_off")
+    P = 5
+    (ref, unstaged, staged), nodes = tiled_steps(monkeypatch, None, [(P, 2, False), (P, 2, True)], off)
+    assert np.array_equal(unstaged, ref)
+    moved = np.abs(staged - ref).reshape(2, len(nodes.bptr) - 1, -1).max(axis=(0, 2)) > 0  # a node's state
+    assert all(moved[a:a + P].any() for a in range(0, len(moved), P))
 
 
 def test_tiled_kernel_compiles_for_sm90_with_its_shared_tile(tmp_path):
