@@ -49,7 +49,8 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_force, ld, ldi, node6, node_force, node_kick, node_step, node_update, step_kernel, store6, vec6d)
+    F, I, block_force, block_values_apply, ld, ldi, node6, node_force, node_kick, node_step, node_update, step_kernel,
+    store6, vec6d)
 
 STEPS = 256
 
@@ -292,6 +293,100 @@ def lanes_kernel(lanes: int):
     return wp.kernel(kernel, module="unique")
 
 
+vec12d = wp.types.vector(length=12, dtype=wp.float64)
+
+
+@wp.func
+def pair_block(b: int, ka: int, kb: int, nh: int, ha: wp.float64, ha2: wp.float64, hb: wp.float64,
+               hb2: wp.float64, bcol: I, bval: F, x: F):
+    """Node block b's force on harmonics ka and kb (``warp_backend.block_force`` of each, joined), its column
+    index and 12 values loaded once for the two."""
+    o = 6 * nh * ldi(bcol, b)
+    q = 12 * b
+    a_rr = ld(bval, q)
+    a_rz = ld(bval, q + 1)
+    a_zr = ld(bval, q + 2)
+    a_zz = ld(bval, q + 3)
+    a_tt = ld(bval, q + 4)
+    c_rr = ld(bval, q + 5)
+    c_tt = ld(bval, q + 6)
+    c_zz = ld(bval, q + 7)
+    s_rt = ld(bval, q + 8)
+    s_tr = ld(bval, q + 9)
+    s_tz = ld(bval, q + 10)
+    s_zt = ld(bval, q + 11)
+    oa = o + ka
+    ob = o + kb
+    fa = block_values_apply(ha, ha2, a_rr, a_rz, a_zr, a_zz, a_tt, c_rr, c_tt, c_zz, s_rt, s_tr, s_tz, s_zt,
+                            vec6d(ld(x, oa), ld(x, oa + nh), ld(x, oa + 2 * nh), ld(x, oa + 3 * nh),
+                                  ld(x, oa + 4 * nh), ld(x, oa + 5 * nh)))
+    fb = block_values_apply(hb, hb2, a_rr, a_rz, a_zr, a_zz, a_tt, c_rr, c_tt, c_zz, s_rt, s_tr, s_tz, s_zt,
+                            vec6d(ld(x, ob), ld(x, ob + nh), ld(x, ob + 2 * nh), ld(x, ob + 3 * nh),
+                                  ld(x, ob + 4 * nh), ld(x, ob + 5 * nh)))
+    return vec12d(fa[0], fa[1], fa[2], fa[3], fa[4], fa[5], fb[0], fb[1], fb[2], fb[3], fb[4], fb[5])
+
+
+def pairs_kernel(width: int, nregs: int = 0):
+    """The product's step with two harmonics a thread, ka = g and kb = g + G of node i (G = ceil(nh / 2) threads a
+    node; kb clamped to nh - 1 for the last thread of an odd nh, whose second update is skipped): both harmonics'
+    blocks are walked in one loop, ``width`` (1, 2 or 4) at a time (``pair_block``), so that a block's column index
+    and 12 values are loaded once for the two, and twice as many neighbour loads are in flight a thread, on half the
+    threads; then the two updates in turn. nregs > 0: compiled with at most nregs registers a thread."""
+
+    @wp.func
+    def pair_force(i: int, ka: int, kb: int, nh: int, ha: wp.float64, hb: wp.float64, bptr: I, bcol: I, bval: F,
+                   x: F):
+        ha2 = ha * ha
+        hb2 = hb * hb
+        f = vec12d()
+        b = int(ldi(bptr, i))
+        e = int(ldi(bptr, i + 1))
+        if wp.static(width >= 4):
+            while b + 3 < e:
+                f = f + (pair_block(b, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x) +
+                         pair_block(b + 1, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x)) + (
+                    pair_block(b + 2, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x) +
+                    pair_block(b + 3, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x))
+                b = b + 4
+        if wp.static(width >= 2):
+            while b + 1 < e:
+                f = f + (pair_block(b, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x) +
+                         pair_block(b + 1, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x))
+                b = b + 2
+        while b < e:
+            f = f + pair_block(b, ka, kb, nh, ha, ha2, hb, hb2, bcol, bval, x)
+            b = b + 1
+        return f
+
+    def kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
+               mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
+               fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
+        t = wp.tid()
+        G = (nh + 1) / 2
+        i = t / G
+        ka = t - G * i
+        kb = wp.min(ka + G, nh - 1)
+        ha = ld(hval, ka)
+        hb = ld(hval, kb)
+        f = pair_force(i, ka, kb, nh, ha, hb, bptr, bcol, bval, uh_in)
+        if beta > wp.float64(0.0):
+            f = f + beta * pair_force(i, ka, kb, nh, ha, hb, bptr, bcol, bval, v_in)
+        q = int(0)
+        while q < 2 - int(ka + G >= nh):  # the two updates in turn (one copy of node_update's code and registers)
+            k = ka
+            fq = vec6d(f[0], f[1], f[2], f[3], f[4], f[5])
+            if q == 1:
+                k = kb
+                fq = vec6d(f[6], f[7], f[8], f[9], f[10], f[11])
+            node_update(i, k, j, nh, fq, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+                        load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+            q = q + 1
+
+    if nregs:
+        return wp.kernel(kernel, cuda_max_registers=nregs, module="unique")
+    return wp.kernel(kernel, module="unique")
+
+
 def capped(nregs: int):
     """The product's step kernel compiled with at most nregs registers a thread."""
     return wp.kernel(step_kernel.func, cuda_max_registers=nregs, module="unique")
@@ -319,7 +414,7 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
 
 
 def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
-            parts_alone=True, lanes=(), tiled=()) -> tuple[list[dict], dict]:
+            parts_alone=True, lanes=(), tiled=(), pairs=()) -> tuple[list[dict], dict]:
     if lanes and device == "cpu":
         raise ValueError("step_anatomy: the lanes variants need CUDA (warp shuffles; a CPU thread has no warp)")
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -387,6 +482,14 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
                                   *b._step_inputs(j, bufs[p], bufs[1 - p])])
             return launch
         parts[f"tiled {P}x{kc}{'b' if staged else ''}"] = make_tiled
+    for width, nregs in pairs:
+        def make_pairs(tb, kernel=pairs_kernel(width, nregs)):
+            n = N * ((nh + 1) // 2)
+
+            def launch(j, p):
+                wp.launch(kernel, dim=n, block_dim=tb, inputs=b._step_inputs(j, bufs[p], bufs[1 - p]))
+            return launch
+        parts[f"pairs w{width}{f'r{nregs}' if nregs else ''}"] = make_pairs
     for L in lanes:
         def make_lanes(tb, kernel=lanes_kernel(L), L=L):
             def launch(j, p):
@@ -469,6 +572,8 @@ def main(argv=None) -> int:
     p.add_argument("--widths", default="", help="step variants: " + ", ".join(WIDTHS) + " (module docstring)")
     p.add_argument("--lanes", default="", help="steps with L threads a (node, harmonic) pair, comma-separated "
                    "powers of two (e.g. 2,4); CUDA only")
+    p.add_argument("--pairs", default="", help="steps with two harmonics a thread, their blocks walked together "
+                   "WIDTH at a time, comma-separated widths 1, 2, 4, WrNN capped at NN registers (pairs_kernel)")
     p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
                    "of P nodes x chunks of kc harmonics, comma-separated PxKC, PxKCb to stage the block values too "
                    "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
@@ -490,6 +595,11 @@ def main(argv=None) -> int:
     if not all(specs):
         p.error(f"--tiles: expected PxKC or PxKCb of positive integers such as 14x9 or 14x9b, got {a.tiles!r}")
     tiled = [(int(m[1]), int(m[2]), m[3] == "b") for m in specs]
+    specs = [re.fullmatch(r"([124])(?:r([1-9][0-9]*))?", x) for x in a.pairs.split(",") if x]
+    if not all(specs):
+        p.error(f"--pairs: expected widths 1, 2 or 4, each optionally with a register cap (e.g. 2,2r128), got "
+                f"{a.pairs!r}")
+    pairs = [(int(m[1]), int(m[2] or 0)) for m in specs]
     wp.config.quiet = True
     wp.init()
     if a.device == "cuda" and not wp.is_cuda_available():
@@ -514,7 +624,7 @@ def main(argv=None) -> int:
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
         r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only,
-                       lanes, tiled)
+                       lanes, tiled, pairs)
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]

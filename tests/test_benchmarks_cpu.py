@@ -1,4 +1,4 @@
-"""benchmarks/step_anatomy.py's lanes variants (warp shuffles, CUDA only) checked without a GPU."""
+"""benchmarks/step_anatomy.py's step variants (lanes: warp shuffles, CUDA only; pairs; tiled) checked without a GPU."""
 from __future__ import annotations
 
 import sys
@@ -65,6 +65,36 @@ def test_step_anatomy_one_lane_kernel_is_the_step(damping):
         out.append(np.concatenate([x.numpy() for x in dst]))
     assert dim % 128 and np.abs(out[0]).max() > 0
     assert np.abs(out[1] - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
+
+
+@pytest.mark.parametrize("H, damping", [(3, None), (4, (50.0, 1e-8)), (4, None)])
+def test_step_anatomy_pairs_kernel_is_the_step(H, damping):
+    """``pairs_kernel`` (two harmonics a thread) gives the product's state after one step to rounding for an even
+    (H = 3) and an odd (H = 4: the last thread of a node updates one harmonic) number of harmonics, every block
+    width, with and without stiffness damping; every harmonic is written (none left at the buffer's zero)."""
+    import numpy as np
+    import step_anatomy
+
+    from flexwheel.kernels import make_integrator
+    from flexwheel.kernels import verify as V
+    from flexwheel.kernels.warp_backend import step_kernel
+
+    model = V.verification_model(0.08, 1)
+    it = make_integrator(model, V.omega_of(model, 300.0), H, backend="warp", damping=damping)
+    rng = np.random.default_rng(3)
+    it.set_state(rng.standard_normal((H + 1, 2, model.n)) * 1e-6, rng.standard_normal((H + 1, 2, model.n)) * 1e-3)
+    b = it._b
+    src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
+    N, nh = b.tab.n_nodes, b.tab.nh
+    out = []
+    for kernel, n in [(step_kernel, N * nh)] + [(step_anatomy.pairs_kernel(w), N * ((nh + 1) // 2)) for w in (1, 2, 4)]:
+        for x in dst:
+            x.fill_(np.nan)
+        wp.launch(kernel, dim=n, inputs=b._step_inputs(0, src, dst), device=b.device)
+        out.append(np.concatenate([x.numpy() for x in dst]))
+    assert np.isfinite(out[0]).all() and np.abs(out[0]).max() > 0
+    for o in out[1:]:
+        assert np.isfinite(o).all() and np.abs(o - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
 
 
 def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
