@@ -15,7 +15,10 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   at a time (fewer registers, less in flight a thread); ``step w8``: eight, then four (more in flight, more
   registers); ``step pre`` / ``step w8pre``: four / eight at a time with the node's own state read before the
   force loop (its loads overlap the gather); ``step l2`` / ``step l2w2``: four / two at a time, each
-  block's 12 values in six 16-byte loads; ``chunked xB``: the same step with B thread blocks an SM, each block
+  block's 12 values in six 16-byte loads; ``step a2`` / ``step a4``: two / four at a time with the next round's
+column indices loaded a round ahead (``ahead_force``: a round waits for one load, not two); ``pairs wW``: two
+harmonics a thread, a block's column and values loaded once for both, W blocks at a time (``pairs_kernel``;
+``wWrNN`` capped at NN registers); ``chunked xB``: the same step with B thread blocks an SM, each block
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
   harmonic) pair, each walking every L-th block of the node, their forces summed by warp shuffles and the update
   run by the first (``lanes_kernel``); each at every block size asked. Every step variant's state after one step
@@ -49,8 +52,8 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_force, block_values_apply, ld, ldi, node6, node_force, node_kick, node_step, node_update, step_kernel,
-    store6, vec6d)
+    F, I, block_apply, block_force, block_values_apply, ld, ldi, node6, node_force, node_kick, node_step, node_update,
+    step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -134,6 +137,61 @@ def force_loop(block, widths: tuple):
         return f
 
     return node_force_variant
+
+
+@wp.func
+def column_block(b: int, c: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bval: F, x: F):
+    """``warp_backend.block_force`` with the block's column c already loaded."""
+    o = 6 * nh * c + k
+    return block_apply(b, h, h2, bval, vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh),
+                                             ld(x, o + 4 * nh), ld(x, o + 5 * nh)))
+
+
+def ahead_force(width: int):
+    """``warp_backend.node_force`` with the column indices of the next ``width`` (2 or 4) blocks loaded one round
+    ahead, so that a round waits for one load (the neighbours' state) instead of two (column, then state): rounds
+    of ``width`` blocks, the last round's blocks past the node's end clamped to its last block and weighted 0."""
+
+    @wp.func
+    def node_force_ahead(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
+        h2 = h * h
+        f = vec6d()
+        b = int(ldi(bptr, i))
+        e = int(ldi(bptr, i + 1))
+        last = e - 1
+        one = wp.float64(1.0)
+        zero = wp.float64(0.0)
+        c0 = ldi(bcol, wp.min(b, last))
+        c1 = ldi(bcol, wp.min(b + 1, last))
+        c2 = int(0)
+        c3 = int(0)
+        if wp.static(width == 4):
+            c2 = ldi(bcol, wp.min(b + 2, last))
+            c3 = ldi(bcol, wp.min(b + 3, last))
+        while b < e:
+            n0 = ldi(bcol, wp.min(b + width, last))
+            n1 = ldi(bcol, wp.min(b + width + 1, last))
+            g = column_block(b, c0, k, nh, h, h2, bval, x) + wp.where(b + 1 < e, one, zero) * column_block(
+                wp.min(b + 1, last), c1, k, nh, h, h2, bval, x)
+            if wp.static(width == 4):
+                n2 = ldi(bcol, wp.min(b + 6, last))
+                n3 = ldi(bcol, wp.min(b + 7, last))
+                g = g + (wp.where(b + 2 < e, one, zero) * column_block(wp.min(b + 2, last), c2, k, nh, h, h2, bval, x)
+                         + wp.where(b + 3 < e, one, zero) * column_block(wp.min(b + 3, last), c3, k, nh, h, h2, bval,
+                                                                         x))
+                c2 = n2
+                c3 = n3
+            f = f + g
+            c0 = n0
+            c1 = n1
+            b = b + width
+        return f
+
+    return node_force_ahead
+
+
+# name: block width of ``ahead_force``
+AHEAD = {"a2": 2, "a4": 4}
 
 
 def with_force(force, prefetch: bool = False):
@@ -454,6 +512,9 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         parts = {}
     parts["step"] = stepper(step_kernel)
     for w in widths:
+        if w in AHEAD:
+            parts[f"step {w}"] = stepper(with_force(ahead_force(AHEAD[w])))
+            continue
         block, groups, prefetch = WIDTHS[w]
         parts[f"step {w}"] = stepper(with_force(force_loop(block, groups), prefetch))
     for r in caps:
@@ -569,7 +630,8 @@ def main(argv=None) -> int:
     p.add_argument("--threads", default="128", help="CUDA threads a block, comma-separated")
     p.add_argument("--chunks", default="", help="chunked step: thread blocks an SM, comma-separated (e.g. 1,5)")
     p.add_argument("--steps-only", action="store_true", help="leave out stream, update and force")
-    p.add_argument("--widths", default="", help="step variants: " + ", ".join(WIDTHS) + " (module docstring)")
+    p.add_argument("--widths", default="", help="step variants: " + ", ".join([*WIDTHS, *AHEAD])
+                   + " (module docstring)")
     p.add_argument("--lanes", default="", help="steps with L threads a (node, harmonic) pair, comma-separated "
                    "powers of two (e.g. 2,4); CUDA only")
     p.add_argument("--pairs", default="", help="steps with two harmonics a thread, their blocks walked together "
@@ -613,6 +675,8 @@ def main(argv=None) -> int:
     threads = [int(x) for x in a.threads.split(",")]
     chunks = [int(x) for x in a.chunks.split(",") if x]
     widths = [x for x in a.widths.split(",") if x]
+    if any(w not in WIDTHS and w not in AHEAD for w in widths):
+        p.error(f"--widths: expected some of {', '.join([*WIDTHS, *AHEAD])}, got {a.widths!r}")
     bw = copy_bandwidth("cuda:0" if a.device == "cuda" else "cpu")
     dev = wp.get_device("cuda:0" if a.device == "cuda" else "cpu")
     lines = [f"# Anatomy of the Warp CUDA step, default wheelset ({model.n} dofs), 300 km/h", "",

@@ -68,10 +68,11 @@ def test_step_anatomy_one_lane_kernel_is_the_step(damping):
 
 
 @pytest.mark.parametrize("H, damping", [(3, None), (4, (50.0, 1e-8)), (4, None)])
-def test_step_anatomy_pairs_kernel_is_the_step(H, damping):
-    """``pairs_kernel`` (two harmonics a thread) gives the product's state after one step to rounding for an even
-    (H = 3) and an odd (H = 4: the last thread of a node updates one harmonic) number of harmonics, every block
-    width, with and without stiffness damping; every harmonic is written (none left at the buffer's zero)."""
+def test_step_anatomy_pairs_and_ahead_kernels_are_the_step(H, damping):
+    """``pairs_kernel`` (two harmonics a thread) and ``ahead_force`` (columns loaded a round ahead, the last round
+    masked) give the product's state after one step to rounding for an even (H = 3) and an odd (H = 4: the last
+    thread of a node updates one harmonic) number of harmonics, every block width, with and without stiffness
+    damping; every value is written (none left at the buffer's NaN)."""
     import numpy as np
     import step_anatomy
 
@@ -87,7 +88,9 @@ def test_step_anatomy_pairs_kernel_is_the_step(H, damping):
     src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
     N, nh = b.tab.n_nodes, b.tab.nh
     out = []
-    for kernel, n in [(step_kernel, N * nh)] + [(step_anatomy.pairs_kernel(w), N * ((nh + 1) // 2)) for w in (1, 2, 4)]:
+    kernels = [(step_kernel, N * nh)] + [(step_anatomy.pairs_kernel(w), N * ((nh + 1) // 2)) for w in (1, 2, 4)]
+    kernels += [(step_anatomy.with_force(step_anatomy.ahead_force(w)), N * nh) for w in (2, 4)]
+    for kernel, n in kernels:
         for x in dst:
             x.fill_(np.nan)
         wp.launch(kernel, dim=n, inputs=b._step_inputs(0, src, dst), device=b.device)
