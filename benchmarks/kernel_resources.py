@@ -7,7 +7,8 @@ registers per thread are read from the cubin's ``.nv.info`` attributes (EIATTR_R
 SM follow from the 64 K registers of an SM (allocation in units of 8 registers a thread, whole blocks).
 With ``--mesh``: how evenly the node order (``operators.node_order``) loads a warp of (node, harmonic) threads,
 as the block-iterations the warps run (each its slowest thread's) over the fewest (each thread's own), for plain
-reverse Cuthill-McKee (window 1) and the product's windows, and the mean distance of a block's two nodes."""
+reverse Cuthill-McKee (window 1) and the product's windows, and the mean distance of a block's two nodes; and the
+chain of dependent global loads a warp's force loop waits for (``load_chains``)."""
 from __future__ import annotations
 
 import argparse
@@ -96,6 +97,31 @@ def warp_balance(model, H: int, window: int, warp: int = 32) -> tuple[float, flo
     return float(pad.reshape(-1, warp).max(axis=1).sum() * warp / threads.sum()), float(np.abs(rows - bcol).mean())
 
 
+def chains(nb) -> dict:
+    """Dependent global loads of a force loop over nb blocks (an array, per node): the product's (four blocks a
+    round while four remain, then one; a column index and then the neighbour's state each round) and
+    ``step_anatomy.ahead_force``'s (a4 / a2: the columns a round ahead, one load a round after the first column)."""
+    return {"product": 2 * (nb // 4 + nb % 4), "a4": 1 + -(-nb // 4), "a2": 1 + -(-nb // 2)}
+
+
+def load_chains(model, H: int, warp: int = 32) -> dict:
+    """``chains`` in the product's node order, the mean over the warps of (node, harmonic) threads of each warp's
+    slowest thread."""
+    import numpy as np
+
+    from flexwheel.kernels.operators import kernel_inputs, node_blocks, node_order, step_tables
+
+    hs = list(range(H + 1))
+    tab = step_tables(kernel_inputs(model, hs), hs, 1.0, "lagrangian", 1e-6, 0.0, 0.0)
+    out = {}
+    for name, chain in chains(np.diff(node_blocks(tab, node_order(tab))[0])).items():
+        t = np.repeat(chain, H + 1)
+        pad = np.zeros(-(-len(t) // warp) * warp, dtype=t.dtype)
+        pad[:len(t)] = t
+        out[name] = float(pad.reshape(-1, warp).max(axis=1).mean())
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--arch", type=int, default=90)
@@ -138,6 +164,10 @@ def main(argv=None) -> int:
             for w in (1, NODE_WINDOW):
                 ratio, dist = warp_balance(model, H, w)
                 print(f"| {H} | {w} | {ratio:.3f} | {dist:.1f} |")
+        print("\n| H | dependent loads of the force loop a warp: product | a4 | a2 |\n|---|---|---|---|")
+        for H in (int(h) for h in args.H.split(",")):
+            c = load_chains(model, H)
+            print(f"| {H} | {c['product']:.2f} | {c['a4']:.2f} | {c['a2']:.2f} |")
     return 0
 
 

@@ -239,3 +239,28 @@ def test_tiled_kernel_compiles_for_sm90_with_its_shared_tile(tmp_path):
     cubins = wp.compile_aot_module(warp_tiled, arch=90, module_dir=tmp_path / "cubin", use_ptx=False)
     regs = [r["registers"] for c in cubins for r in kr.cubin_resources(Path(c)).values()]
     assert regs and max(regs) <= 128
+
+
+def test_load_chains_count_the_rounds_of_the_force_loops():
+    """kernel_resources.chains against the force loops' rounds walked one by one (product: fours, then ones, two
+    dependent loads each; ahead_force: the first columns, then one load a round of width blocks)."""
+    import numpy as np
+    import kernel_resources as kr
+
+    def walk(n, width, ahead):
+        b, loads = 0, 1 if ahead else 0
+        if ahead:
+            while b < n:
+                loads, b = loads + 1, b + width
+            return loads
+        while b + 3 < n:
+            loads, b = loads + 2, b + 4
+        while b < n:
+            loads, b = loads + 2, b + 1
+        return loads
+
+    nb = np.arange(1, 30)
+    c = kr.chains(nb)
+    assert list(c["product"]) == [walk(n, 4, False) for n in nb]
+    assert list(c["a4"]) == [walk(n, 4, True) for n in nb]
+    assert list(c["a2"]) == [walk(n, 2, True) for n in nb]
