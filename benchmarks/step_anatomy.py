@@ -52,7 +52,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_apply, block_force, block_values_apply, ld, ldi, node6, node_force, node_kick, node_step, node_update,
+    F, I, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick, node_step, node_update,
     step_kernel, store6, vec6d)
 
 STEPS = 256
@@ -137,14 +137,6 @@ def force_loop(block, widths: tuple):
         return f
 
     return node_force_variant
-
-
-@wp.func
-def column_block(b: int, c: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bval: F, x: F):
-    """``warp_backend.block_force`` with the block's column c already loaded."""
-    o = 6 * nh * c + k
-    return block_apply(b, h, h2, bval, vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh),
-                                             ld(x, o + 4 * nh), ld(x, o + 5 * nh)))
 
 
 def ahead_force(width: int):

@@ -90,11 +90,18 @@ def block_apply(b: int, h: wp.float64, h2: wp.float64, bval: F, x: vec6d):
 
 
 @wp.func
-def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
-    """``block_apply`` on the neighbour's state read from x (flat (dof, cos/sin, harmonic)), harmonic k."""
-    o = 6 * nh * ldi(bcol, b) + k
+def column_block(b: int, c: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bval: F, x: F):
+    """``block_apply`` on the state of the block's neighbour c read from x (flat (dof, cos/sin, harmonic)),
+    harmonic k."""
+    o = 6 * nh * c + k
     return block_apply(b, h, h2, bval, vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh),
                                              ld(x, o + 4 * nh), ld(x, o + 5 * nh)))
+
+
+@wp.func
+def block_force(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bcol: I, bval: F, x: F):
+    """``column_block`` with the block's column read from bcol."""
+    return column_block(b, ldi(bcol, b), k, nh, h, h2, bval, x)
 
 
 @wp.func
