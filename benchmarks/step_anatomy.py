@@ -142,7 +142,8 @@ def force_loop(block, widths: tuple):
 def ahead_force(width: int):
     """``warp_backend.node_force`` with the column indices of the next ``width`` (2 or 4) blocks loaded one round
     ahead, so that a round waits for one load (the neighbours' state) instead of two (column, then state): rounds
-    of ``width`` blocks, the last round's blocks past the node's end clamped to its last block and weighted 0."""
+    of ``width`` blocks, the last round's blocks past the node's end clamped to its last block and weighted 0
+    (every node has a block: its own, the diagonal)."""
 
     @wp.func
     def node_force_ahead(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F, x: F):
