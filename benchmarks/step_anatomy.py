@@ -16,9 +16,9 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   registers); ``step pre`` / ``step w8pre``: four / eight at a time with the node's own state read before the
   force loop (its loads overlap the gather); ``step l2`` / ``step l2w2``: four / two at a time, each
   block's 12 values in six 16-byte loads; ``step a2`` / ``step a4``: two / four at a time with the next round's
-column indices loaded a round ahead (``ahead_force``: a round waits for one load, not two); ``pairs wW``: two
-harmonics a thread, a block's column and values loaded once for both, W blocks at a time (``pairs_kernel``;
-``wWrNN`` capped at NN registers); ``chunked xB``: the same step with B thread blocks an SM, each block
+  column indices loaded a round ahead (``ahead_force``: a round waits for one load, not two); ``pairs wW``: two
+  harmonics a thread, a block's column and values loaded once for both, W blocks at a time (``pairs_kernel``;
+  ``wWrNN`` capped at NN registers); ``chunked xB``: the same step with B thread blocks an SM, each block
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
   harmonic) pair, each walking every L-th block of the node, their forces summed by warp shuffles and the update
   run by the first (``lanes_kernel``); each at every block size asked. Every step variant's state after one step
@@ -53,7 +53,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
     F, I, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick, node_step, node_update,
-    step_kernel, store6, vec6d)
+    state6, step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -366,14 +366,10 @@ def pair_block(b: int, ka: int, kb: int, nh: int, ha: wp.float64, ha2: wp.float6
     s_tr = ld(bval, q + 9)
     s_tz = ld(bval, q + 10)
     s_zt = ld(bval, q + 11)
-    oa = o + ka
-    ob = o + kb
     fa = block_values_apply(ha, ha2, a_rr, a_rz, a_zr, a_zz, a_tt, c_rr, c_tt, c_zz, s_rt, s_tr, s_tz, s_zt,
-                            vec6d(ld(x, oa), ld(x, oa + nh), ld(x, oa + 2 * nh), ld(x, oa + 3 * nh),
-                                  ld(x, oa + 4 * nh), ld(x, oa + 5 * nh)))
+                            state6(x, o + ka, nh))
     fb = block_values_apply(hb, hb2, a_rr, a_rz, a_zr, a_zz, a_tt, c_rr, c_tt, c_zz, s_rt, s_tr, s_tz, s_zt,
-                            vec6d(ld(x, ob), ld(x, ob + nh), ld(x, ob + 2 * nh), ld(x, ob + 3 * nh),
-                                  ld(x, ob + 4 * nh), ld(x, ob + 5 * nh)))
+                            state6(x, o + kb, nh))
     return vec12d(fa[0], fa[1], fa[2], fa[3], fa[4], fa[5], fb[0], fb[1], fb[2], fb[3], fb[4], fb[5])
 
 

@@ -90,12 +90,17 @@ def block_apply(b: int, h: wp.float64, h2: wp.float64, bval: F, x: vec6d):
 
 
 @wp.func
+def state6(x: F, o: int, nh: int):
+    """[r cos, r sin, theta cos, theta sin, z cos, z sin] at flat offset o = 6 nh i + k of the state (the order
+    ``block_apply`` takes; ``node6`` is the node update's)."""
+    return vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh), ld(x, o + 4 * nh), ld(x, o + 5 * nh))
+
+
+@wp.func
 def column_block(b: int, c: int, k: int, nh: int, h: wp.float64, h2: wp.float64, bval: F, x: F):
     """``block_apply`` on the state of the block's neighbour c read from x (flat (dof, cos/sin, harmonic)),
     harmonic k."""
-    o = 6 * nh * c + k
-    return block_apply(b, h, h2, bval, vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh),
-                                             ld(x, o + 4 * nh), ld(x, o + 5 * nh)))
+    return block_apply(b, h, h2, bval, state6(x, 6 * nh * c + k, nh))
 
 
 @wp.func
