@@ -273,8 +273,8 @@ def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: f
         if h == 0:  # a real system: every mode appears as +-omega (and a zero mode twice); keep one of each
             order = np.argsort(w)
             w, X, growth = w[order], X[:, order], growth[order]
-            zero = np.abs(w) <= 1e-6 * shift
-            keep = (w > 1e-6 * shift) | _independent(X, zero)
+            zero = np.abs(w) <= 4e-4 * shift  # rigid as ``pair_modes`` judges it: omega <= 1e-4 omega_max
+            keep = (w > 4e-4 * shift) | _independent(X, zero)
             w, X, growth = np.abs(w[keep]), X[:, keep], growth[keep]
         order = np.argsort(np.abs(w))
         return w[order], X[:, order], growth[order]
@@ -288,11 +288,12 @@ def harmonic_spectrum(model: AxisymmetricModel, h: int, omega: float, fmax_hz: f
     return spec
 
 
-def _independent(X, sel):
-    """Half of the columns of X marked by sel, chosen linearly independent (pivoted QR).
+def _independent(X, sel, tol: float = 1e-3):
+    """The columns of X marked by sel that span them, one a direction (pivoted QR; rank at tol relative).
 
-    A real h = 0 system returns each zero or purely imaginary mode twice (a Jordan pair or a conjugate
-    pair with nearly parallel vectors); keeping the first half in sort order could keep one rigid
+    A real h = 0 system returns each zero mode up to twice (a Jordan pair split by round-off into two
+    values with nearly parallel vectors), and Arnoldi may converge only one of a pair, so the count is
+    the rank of the vectors, not half of them; keeping the first half in sort order could keep one rigid
     mode twice and drop another.
     """
     from scipy.linalg import qr
@@ -301,8 +302,9 @@ def _independent(X, sel):
     idx = np.flatnonzero(sel)
     if len(idx):
         Z = X[:, idx] / np.linalg.norm(X[:, idx], axis=0)
-        _, _, piv = qr(Z, mode="economic", pivoting=True)
-        out[idx[piv[: (len(idx) + 1) // 2]]] = True
+        _, R, piv = qr(Z, mode="economic", pivoting=True)
+        d = np.abs(np.diag(R))
+        out[idx[piv[:int(np.sum(d > tol * d[0]))]]] = True
     return out
 
 

@@ -118,3 +118,20 @@ def test_paper_two_nodal_diameter_mode(table_300):
     print(f"2-nodal-diameter wheel mode at rest: {f2:.2f} Hz (paper: {PAPER_2ND_WHEEL_MODE_HZ} Hz, "
           f"{100 * (f2 / PAPER_2ND_WHEEL_MODE_HZ - 1):+.1f} %)")
     assert f2 > 0
+
+
+def test_independent_keeps_one_column_per_zero_mode_however_often_arnoldi_returned_it():
+    """h = 0 zero modes come back from Arnoldi twice (a split Jordan pair, nearly parallel vectors) or, when
+    one of the pair does not converge, once: ``modal._independent`` keeps one column per direction in every
+    mix (a count of half the columns dropped a rigid mode when one came once, flaky in the suite)."""
+    from flexwheel.model import modal
+
+    rng = np.random.default_rng(0)
+    a, c = rng.standard_normal((2, 50))
+    twin = lambda x: x + 1e-9 * rng.standard_normal(50)  # noqa: E731
+    for cols, want in (([a, twin(a), c, twin(c)], 2), ([a, twin(a), c], 2), ([a, c], 2), ([a, twin(a)], 1)):
+        X = np.column_stack(cols + [rng.standard_normal(50)])  # the last column: not marked
+        sel = np.arange(X.shape[1]) < len(cols)
+        out = modal._independent(X, sel)
+        assert out.sum() == want and not out[-1]
+        assert np.linalg.matrix_rank(X[:, out], tol=1e-6) == want
