@@ -5,6 +5,7 @@
         [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
+- ``launch``: a kernel that does nothing on the step's grid: what the launches alone cost (always timed);
 - ``stream``: the state (u_{n+1/2}, v) read and written once, nothing else (the step's floor: 4 x 3N x nh x 2 x 8 B);
 - ``update``: the per-node kick and drift (``warp_backend.node_update``) with a zero elastic force: the state
   stream plus the class, kick and load tables, no neighbour gather;
@@ -16,7 +17,8 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   registers); ``step pre`` / ``step w8pre``: four / eight at a time with the node's own state read before the
   force loop (its loads overlap the gather); ``step l2`` / ``step l2w2``: four / two at a time, each
   block's 12 values in six 16-byte loads; ``step a2`` / ``step a4``: two / four at a time with the next round's
-  column indices loaded a round ahead (``ahead_force``: a round waits for one load, not two); ``pairs wW``: two
+  column indices loaded a round ahead (``ahead_force``: a round waits for one load, not two), ``step a4pre``
+  with the node's own state read first as in ``pre``; ``pairs wW``: two
   harmonics a thread, a block's column and values loaded once for both, W blocks at a time (``pairs_kernel``;
   ``wWrNN`` capped at NN registers); ``chunked xB``: the same step with B thread blocks an SM, each block
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
@@ -56,6 +58,14 @@ from flexwheel.kernels.warp_backend import (  # noqa: E402
     state6, step_kernel, store6, vec6d)
 
 STEPS = 256
+
+
+@wp.kernel
+def empty_kernel(flag: I):
+    """Nothing a thread (the flag is never written): a graph of these is the launches' own cost, the floor under
+    any step of the same grid."""
+    if wp.tid() < 0:
+        flag[0] = 1
 
 
 @wp.kernel
@@ -183,8 +193,8 @@ def ahead_force(width: int):
     return node_force_ahead
 
 
-# name: block width of ``ahead_force``
-AHEAD = {"a2": 2, "a4": 4}
+# name: (block width of ``ahead_force``, own state read before the force loop)
+AHEAD = {"a2": (2, False), "a4": (4, False), "a4pre": (4, True)}
 
 
 def with_force(force, prefetch: bool = False):
@@ -499,10 +509,12 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
 
     if not parts_alone:  # only the step and its variants (fewer modules to compile on the card)
         parts = {}
+    parts["launch"] = lambda tb: lambda j, p: wp.launch(empty_kernel, dim=dim, inputs=[b.flag], block_dim=tb)
     parts["step"] = stepper(step_kernel)
     for w in widths:
         if w in AHEAD:
-            parts[f"step {w}"] = stepper(with_force(ahead_force(AHEAD[w])))
+            width, prefetch = AHEAD[w]
+            parts[f"step {w}"] = stepper(with_force(ahead_force(width), prefetch))
             continue
         block, groups, prefetch = WIDTHS[w]
         parts[f"step {w}"] = stepper(with_force(force_loop(block, groups), prefetch))
@@ -561,7 +573,7 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     for name, make in parts.items():
         for tb in threads:
             try:
-                diff = None if name in ("stream", "update", "force") else float(
+                diff = None if name in ("launch", "stream", "update", "force") else float(
                     np.abs(one_step(make, tb) - ref).max() / np.abs(ref).max())
                 s = graph_time(make(tb), b.device, steps, reps)
             except (RuntimeError, ValueError) as e:  # too many registers, a halo too big: reported, the sweep goes on
@@ -681,8 +693,8 @@ def main(argv=None) -> int:
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]
-            counted = dict(stream=s["state"], force=s["force"]).get(part, s["step"])
-            gathered = dict(stream=s["state"], update=s["step"],
+            counted = dict(launch=0, stream=s["state"], force=s["force"]).get(part, s["step"])
+            gathered = dict(launch=0, stream=s["state"], update=s["step"],
                             force=s["gathered_force"]).get(part, s["gathered_step"])
             row.update(counted_bytes=counted, gbs=counted / row["us"] * 1e-3,
                        gathered_gbs=gathered / row["us"] * 1e-3)

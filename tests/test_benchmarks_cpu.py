@@ -89,7 +89,8 @@ def test_step_anatomy_pairs_and_ahead_kernels_are_the_step(H, damping):
     N, nh = b.tab.n_nodes, b.tab.nh
     out = []
     kernels = [(step_kernel, N * nh)] + [(step_anatomy.pairs_kernel(w), N * ((nh + 1) // 2)) for w in (1, 2, 4)]
-    kernels += [(step_anatomy.with_force(step_anatomy.ahead_force(w)), N * nh) for w in (2, 4)]
+    kernels += [(step_anatomy.with_force(step_anatomy.ahead_force(w), pre), N * nh)
+                for w, pre in step_anatomy.AHEAD.values()]
     for kernel, n in kernels:
         for x in dst:
             x.fill_(np.nan)
