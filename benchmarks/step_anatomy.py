@@ -30,7 +30,8 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   in windows of W (``hilbert_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
   the neighbours' state staged in shared memory a thread block of P nodes x kc harmonics (``warp_tiled``; its
   patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17); ``tiled PxKCb``: the patch's block values
-  staged in the tile too (``warp_tiled.tiles(blocks=True)``).
+  staged in the tile too (``warp_tiled.tiles(blocks=True)``). ``step lean`` (``--lean``): the product's force with
+  an update that loads 40 fewer table values a thread (``lean_kernel``).
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
 every thread although a node's threads load them as one broadcast, so this overstates the L1 traffic); the
@@ -54,8 +55,8 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick, node_step, node_update,
-    state6, step_kernel, store6, vec6d)
+    F, I, apply20, bad6, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick,
+    node_step, node_update, state6, step_kernel, store6, vec6d)
 
 STEPS = 256
 
@@ -444,6 +445,88 @@ def pairs_kernel(width: int, nregs: int = 0):
     return wp.kernel(kernel, module="unique")
 
 
+@wp.func
+def displacement6(h: wp.float64, omega: wp.float64, lagrangian: int, u: vec6d):
+    """``operators.displacement_terms`` D6 times u from h and Omega, without the table (same products)."""
+    w2 = omega * omega
+    e = wp.float64(0.0)
+    if lagrangian == 0:
+        e = wp.float64(1.0)
+    d = -w2 * (wp.float64(1.0) + e * h * h)
+    dz = -w2 * (e * h * h)
+    g = e * (wp.float64(2.0) * h * w2)
+    return vec6d(d * u[0] - g * u[4], d * u[1] + g * u[3], dz * u[2], g * u[1] + d * u[3], -g * u[0] + d * u[4],
+                 dz * u[5])
+
+
+@wp.func
+def project6(code: int, v: vec6d):
+    """v on a constraint class's subspace, Tb Tb+ v (``operators.local_basis``: bits 0-2 r, theta, z free, bit 3
+    the axis tie at h = 1, bit 4 no sin at h = 0)."""
+    if code == 8:
+        a = wp.float64(0.5) * (v[0] - v[4])
+        b = wp.float64(0.5) * (v[1] + v[3])
+        return vec6d(a, b, wp.float64(0.0), b, -a, wp.float64(0.0))
+    y = vec6d()
+    for s in range(2):
+        if s == 0 or (code & 16) == 0:
+            for c in range(3):
+                if (code >> c) & 1 == 1:
+                    y[3 * s + c] = v[3 * s + c]
+    return y
+
+
+@wp.kernel
+def lean_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
+                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
+                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64,
+                lagrangian: int, nq: int, flag: I, code: I):
+    """The product's step with 40 fewer table loads in the update: D6 u from h and Omega (``displacement6``), and
+    the kick through Af alone, Av = 2 Af - Tb Tb+ (``operators.kick_matrices``: Tb P (I - a) Tb+ with
+    P = (I + a)^-1), so v' = Af (2 v + dt/m R) - Tb Tb+ v (``project6`` from the class's code)."""
+    t = wp.tid()
+    i = t / nh
+    k = t - nh * i
+    h = ld(hval, k)
+    f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
+    if beta > wp.float64(0.0):
+        f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
+    o = 6 * nh * i + k
+    u6 = node6(uh_in, o, nh)
+    v6 = node6(v_in, o, nh)
+    m = ld(mass, i)
+    r6 = -f6 - m * displacement6(h, omega, lagrangian, u6)
+    li = ldi(load_index, i)
+    if li >= 0:
+        fr = wp.float64(0.0)
+        ft = wp.float64(0.0)
+        fz = wp.float64(0.0)
+        for q in range(nq):
+            fq = ld(forces, j * nq + q)
+            fr = fr + ld(load_table, 3 * nq * li + q) * fq
+            ft = ft + ld(load_table, 3 * nq * li + nq + q) * fq
+            fz = fz + ld(load_table, 3 * nq * li + 2 * nq + q) * fq
+        fac_c = wp.float64(1.0)
+        fac_s = wp.float64(0.0)
+        if h == wp.float64(0.0):
+            fac_c = wp.float64(0.5)
+        elif lagrangian != 0:
+            ph = h * omega * ld(taus, j)
+            fac_c = wp.cos(ph)
+            fac_s = -wp.sin(ph)
+        r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
+    if h == wp.float64(0.0):
+        r6 = r6 + vec6d(ld(fc0, 3 * i), ld(fc0, 3 * i + 1), ld(fc0, 3 * i + 2),
+                        wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    base = 20 * nh * ldi(cls, nh * i + k) + k
+    vn = apply20(Af, base, nh, wp.float64(2.0) * v6 + (dt / m) * r6) - project6(ldi(code, nh * i + k), v6)
+    un = u6 + dt * vn
+    store6(v_out, o, nh, vn)
+    store6(uh_out, o, nh, un)
+    if bad6(vn) + bad6(un) > 0:
+        flag[0] = 1
+
+
 def capped(nregs: int):
     """The product's step kernel compiled with at most nregs registers a thread."""
     return wp.kernel(step_kernel.func, cuda_max_registers=nregs, module="unique")
@@ -471,7 +554,7 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
 
 
 def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
-            parts_alone=True, lanes=(), tiled=(), pairs=()) -> tuple[list[dict], dict]:
+            parts_alone=True, lanes=(), tiled=(), pairs=(), lean=False) -> tuple[list[dict], dict]:
     if lanes and device == "cpu":
         raise ValueError("step_anatomy: the lanes variants need CUDA (warp shuffles; a CPU thread has no warp)")
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -511,6 +594,14 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         parts = {}
     parts["launch"] = lambda tb: lambda j, p: wp.launch(empty_kernel, dim=dim, inputs=[b.flag], block_dim=tb)
     parts["step"] = stepper(step_kernel)
+    if lean:
+        code = wp.array(np.asarray(tab.codes)[nt.cls].ravel().astype(np.int32), dtype=wp.int32, device=b.device)
+
+        def make_lean(tb):
+            def launch(j, p):
+                wp.launch(lean_kernel, dim=dim, inputs=[*b._step_inputs(j, bufs[p], bufs[1 - p]), code], block_dim=tb)
+            return launch
+        parts["step lean"] = make_lean
     for w in widths:
         if w in AHEAD:
             width, prefetch = AHEAD[w]
@@ -640,6 +731,8 @@ def main(argv=None) -> int:
     p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
                    "of P nodes x chunks of kc harmonics, comma-separated PxKC, PxKCb to stage the block values too "
                    "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
+    p.add_argument("--lean", action="store_true", help="also the step with the update's D6 and Av tables replaced "
+                   "by arithmetic (lean_kernel)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--window", type=int, default=None,
@@ -689,7 +782,7 @@ def main(argv=None) -> int:
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
         r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only,
-                       lanes, tiled, pairs)
+                       lanes, tiled, pairs, a.lean)
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]
