@@ -159,7 +159,7 @@ def use_taichi_launch(launch: str) -> None:
         tb.TaichiBackend = type("DirectTaichiBackend", (product,), {"_run_graph": direct})
 
 
-def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int = 128,
+def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int | None = None,
         warp_variant: str = "fused", taichi_launch: str = "graph") -> None:
     model, dtc = load_model(mesh)
     if "warp" in backends:
@@ -173,7 +173,8 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
     lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
              f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
-             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads}; Taichi block launch: "
+             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads or 'tuned (WarpBackend._tune)'}; "
+             "Taichi block launch: "
              f"{taichi_launch}", "",
              "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | "
              "max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
@@ -193,10 +194,15 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
             diff = 0.0 if be == "numpy" else agreement(model, dtc, H, be, dev, n=256 if H <= 8 else 16)
             row = dict(H=H, backend=be, device=dev, steps_per_s=sps, bytes_per_step=nb, gbs=sps * nb / 1e9,
                        frac_copy=sps * nb / bw, speedup=sps / ref, diff=diff)
+            if be == "warp":
+                row["threads"] = it._b.block_dim
             rows.append(row)
             lines.append(f"| {H} | {be} | {dev} | {sps:,.0f} | {nb / 1e6:.1f} | {row['gbs']:.0f} | "
                          f"{100 * row['frac_copy']:.0f} % | {row['speedup']:,.0f} | {diff:.1e} |")
             print(lines[-1], flush=True)
+    tuned = [f"H = {r['H']}: {r['threads']}" for r in rows if "threads" in r]
+    if tuned:
+        lines += ["", "Warp CUDA threads per block used: " + ", ".join(tuned)]
     text = "\n".join(lines) + "\n"
     print(text)
     if out:
@@ -274,7 +280,8 @@ def main(argv=None) -> int:
     b.add_argument("--backends", default="numpy,warp")
     b.add_argument("--H", default="8,16,32")
     b.add_argument("--out")
-    b.add_argument("--warp-threads", type=int, default=128, help="CUDA threads per block of the Warp step kernel")
+    b.add_argument("--warp-threads", type=int, default=None,
+                   help="CUDA threads per block of the Warp step kernel (default: tuned, WarpBackend._tune)")
     b.add_argument("--warp-variant", default="fused", choices=["fused", "split"],
                    help="fused: the product's kernel; split: the two-kernel candidate in benchmarks/warp_split.py")
     b.add_argument("--taichi-launch", default="graph", choices=["graph", "direct"],

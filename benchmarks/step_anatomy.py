@@ -30,8 +30,7 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   in windows of W (``hilbert_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
   the neighbours' state staged in shared memory a thread block of P nodes x kc harmonics (``warp_tiled``; its
   patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17); ``tiled PxKCb``: the patch's block values
-  staged in the tile too (``warp_tiled.tiles(blocks=True)``). ``step lean`` (``--lean``): the product's force with
-  an update that loads 40 fewer table values a thread (``lean_kernel``).
+  staged in the tile too (``warp_tiled.tiles(blocks=True)``).
 "Gathered" bytes are what the threads ask for before any cache: 6 float64 of the neighbour's state, 12 block
 values and a column index per (block, harmonic), and the node's own state (the block values are counted for
 every thread although a node's threads load them as one broadcast, so this overstates the L1 traffic); the
@@ -55,7 +54,7 @@ from bench_kernels import OMEGA, copy_bandwidth, load_model  # noqa: E402
 
 from flexwheel.kernels import make_integrator, operators  # noqa: E402
 from flexwheel.kernels.warp_backend import (  # noqa: E402
-    F, I, apply20, bad6, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick,
+    F, I, block_force, block_values_apply, column_block, ld, ldi, node6, node_force, node_kick,
     node_step, node_update, state6, step_kernel, store6, vec6d)
 
 STEPS = 256
@@ -87,19 +86,19 @@ def force_kernel(nh: int, bptr: I, bcol: I, bval: F, hval: F, x: F, out: F):
 
 
 @wp.kernel
-def update_kernel(j: int, nh: int, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I, Av: F, Af: F, D6: F,
+def update_kernel(j: int, nh: int, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I, Af: F,
                   hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
                   dt: wp.float64, lagrangian: int, nq: int, flag: I):
     t = wp.tid()
     i = t / nh
     k = t - nh * i
-    node_update(i, k, j, nh, vec6d(), uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+    node_update(i, k, j, nh, vec6d(), uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index,
                 load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
 @wp.kernel
 def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F,
-                 uh_out: F, v_out: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
+                 uh_out: F, v_out: F, mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F,
                  forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int,
                  nq: int, flag: I):
     """The product's step with each thread block walking one contiguous chunk of (node, harmonic) pairs, tb at a
@@ -110,7 +109,7 @@ def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol
     end = wp.min(total, (blk + 1) * chunk)
     while f < end:
         i = f / nh
-        node_step(i, f - nh * i, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
+        node_step(i, f - nh * i, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval,
                   load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
         f = f + tb
 
@@ -204,7 +203,7 @@ def with_force(force, prefetch: bool = False):
     the node's own state (u, v) read before the force loop instead of after it (``warp_backend.node_kick``)."""
 
     def kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
-               cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+               cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
                omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
         t = wp.tid()
         i = t / nh
@@ -217,13 +216,13 @@ def with_force(force, prefetch: bool = False):
             f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
             if beta > wp.float64(0.0):
                 f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
-            node_kick(i, k, j, nh, f6, u6, v6, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index, load_table,
+            node_kick(i, k, j, nh, f6, u6, v6, uh_out, v_out, mass, cls, Af, hval, load_index, load_table,
                       forces, taus, fc0, omega, dt, lagrangian, nq, flag)
         else:
             f6 = force(i, k, nh, h, bptr, bcol, bval, uh_in)
             if beta > wp.float64(0.0):
                 f6 = f6 + beta * force(i, k, nh, h, bptr, bcol, bval, v_in)
-            node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+            node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index,
                         load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
     return wp.kernel(kernel, module="unique")
@@ -328,7 +327,7 @@ def lanes_kernel(lanes: int):
         return f
 
     def kernel(j: int, nh: int, total: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
-               mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
+               mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
                fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
         t = wp.tid()
         p = t / lanes
@@ -349,7 +348,7 @@ def lanes_kernel(lanes: int):
             f6 = f6 + shfl6(f6, m)
             m = 2 * m
         if lane == 0 and p < total:
-            node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+            node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index,
                         load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
     return wp.kernel(kernel, module="unique")
@@ -417,7 +416,7 @@ def pairs_kernel(width: int, nregs: int = 0):
         return f
 
     def kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
-               mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
+               mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
                fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
         t = wp.tid()
         G = (nh + 1) / 2
@@ -436,95 +435,13 @@ def pairs_kernel(width: int, nregs: int = 0):
             if q == 1:
                 k = kb
                 fq = vec6d(f[6], f[7], f[8], f[9], f[10], f[11])
-            node_update(i, k, j, nh, fq, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+            node_update(i, k, j, nh, fq, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index,
                         load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
             q = q + 1
 
     if nregs:
         return wp.kernel(kernel, cuda_max_registers=nregs, module="unique")
     return wp.kernel(kernel, module="unique")
-
-
-@wp.func
-def displacement6(h: wp.float64, omega: wp.float64, lagrangian: int, u: vec6d):
-    """``operators.displacement_terms`` D6 times u from h and Omega, without the table (same products)."""
-    w2 = omega * omega
-    e = wp.float64(0.0)
-    if lagrangian == 0:
-        e = wp.float64(1.0)
-    d = -w2 * (wp.float64(1.0) + e * h * h)
-    dz = -w2 * (e * h * h)
-    g = e * (wp.float64(2.0) * h * w2)
-    return vec6d(d * u[0] - g * u[4], d * u[1] + g * u[3], dz * u[2], g * u[1] + d * u[3], -g * u[0] + d * u[4],
-                 dz * u[5])
-
-
-@wp.func
-def project6(code: int, v: vec6d):
-    """v on a constraint class's subspace, Tb Tb+ v (``operators.local_basis``: bits 0-2 r, theta, z free, bit 3
-    the axis tie at h = 1, bit 4 no sin at h = 0)."""
-    if code == 8:
-        a = wp.float64(0.5) * (v[0] - v[4])
-        b = wp.float64(0.5) * (v[1] + v[3])
-        return vec6d(a, b, wp.float64(0.0), b, -a, wp.float64(0.0))
-    y = vec6d()
-    for s in range(2):
-        if s == 0 or (code & 16) == 0:
-            for c in range(3):
-                if (code >> c) & 1 == 1:
-                    y[3 * s + c] = v[3 * s + c]
-    return y
-
-
-@wp.kernel
-def lean_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
-                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
-                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64,
-                lagrangian: int, nq: int, flag: I, code: I):
-    """The product's step with 40 fewer table loads in the update: D6 u from h and Omega (``displacement6``), and
-    the kick through Af alone, Av = 2 Af - Tb Tb+ (``operators.kick_matrices``: Tb P (I - a) Tb+ with
-    P = (I + a)^-1), so v' = Af (2 v + dt/m R) - Tb Tb+ v (``project6`` from the class's code)."""
-    t = wp.tid()
-    i = t / nh
-    k = t - nh * i
-    h = ld(hval, k)
-    f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
-    if beta > wp.float64(0.0):
-        f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
-    o = 6 * nh * i + k
-    u6 = node6(uh_in, o, nh)
-    v6 = node6(v_in, o, nh)
-    m = ld(mass, i)
-    r6 = -f6 - m * displacement6(h, omega, lagrangian, u6)
-    li = ldi(load_index, i)
-    if li >= 0:
-        fr = wp.float64(0.0)
-        ft = wp.float64(0.0)
-        fz = wp.float64(0.0)
-        for q in range(nq):
-            fq = ld(forces, j * nq + q)
-            fr = fr + ld(load_table, 3 * nq * li + q) * fq
-            ft = ft + ld(load_table, 3 * nq * li + nq + q) * fq
-            fz = fz + ld(load_table, 3 * nq * li + 2 * nq + q) * fq
-        fac_c = wp.float64(1.0)
-        fac_s = wp.float64(0.0)
-        if h == wp.float64(0.0):
-            fac_c = wp.float64(0.5)
-        elif lagrangian != 0:
-            ph = h * omega * ld(taus, j)
-            fac_c = wp.cos(ph)
-            fac_s = -wp.sin(ph)
-        r6 = r6 + vec6d(fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz)
-    if h == wp.float64(0.0):
-        r6 = r6 + vec6d(ld(fc0, 3 * i), ld(fc0, 3 * i + 1), ld(fc0, 3 * i + 2),
-                        wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    base = 20 * nh * ldi(cls, nh * i + k) + k
-    vn = apply20(Af, base, nh, wp.float64(2.0) * v6 + (dt / m) * r6) - project6(ldi(code, nh * i + k), v6)
-    un = u6 + dt * vn
-    store6(v_out, o, nh, vn)
-    store6(uh_out, o, nh, un)
-    if bad6(vn) + bad6(un) > 0:
-        flag[0] = 1
 
 
 def capped(nregs: int):
@@ -554,7 +471,7 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
 
 
 def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
-            parts_alone=True, lanes=(), tiled=(), pairs=(), lean=False) -> tuple[list[dict], dict]:
+            parts_alone=True, lanes=(), tiled=(), pairs=()) -> tuple[list[dict], dict]:
     if lanes and device == "cpu":
         raise ValueError("step_anatomy: the lanes variants need CUDA (warp shuffles; a CPU thread has no warp)")
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -572,7 +489,7 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     sizes = dict(state=4 * vec, force=nblk * (12 * 8 + 4) + 4 * (N + 1) + 2 * vec, step=tab.bytes_per_step(),
                  gathered_force=nblk * nh * (6 * 8 + 12 * 8 + 4) + vec,
                  gathered_step=nblk * nh * (6 * 8 + 12 * 8 + 4) + 4 * vec, blocks=nblk)
-    upd = lambda j, p: [j, nh, *bufs[p], *bufs[1 - p], c["mass"], c["cls"], c["Av"], c["Af"], c["D6"], c["hval"],
+    upd = lambda j, p: [j, nh, *bufs[p], *bufs[1 - p], c["mass"], c["cls"], c["Af"], c["hval"],
                         c["load_index"], c["load_table"], b.forces, b.taus, b.fc0, b.scalars[0], b.scalars[1],
                         b.scalars[3], b.scalars[4], b.flag]
     parts = {
@@ -594,14 +511,6 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         parts = {}
     parts["launch"] = lambda tb: lambda j, p: wp.launch(empty_kernel, dim=dim, inputs=[b.flag], block_dim=tb)
     parts["step"] = stepper(step_kernel)
-    if lean:
-        code = wp.array(np.asarray(tab.codes)[nt.cls].ravel().astype(np.int32), dtype=wp.int32, device=b.device)
-
-        def make_lean(tb):
-            def launch(j, p):
-                wp.launch(lean_kernel, dim=dim, inputs=[*b._step_inputs(j, bufs[p], bufs[1 - p]), code], block_dim=tb)
-            return launch
-        parts["step lean"] = make_lean
     for w in widths:
         if w in AHEAD:
             width, prefetch = AHEAD[w]
@@ -731,8 +640,6 @@ def main(argv=None) -> int:
     p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
                    "of P nodes x chunks of kc harmonics, comma-separated PxKC, PxKCb to stage the block values too "
                    "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
-    p.add_argument("--lean", action="store_true", help="also the step with the update's D6 and Av tables replaced "
-                   "by arithmetic (lean_kernel)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--window", type=int, default=None,
@@ -782,7 +689,7 @@ def main(argv=None) -> int:
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
         r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only,
-                       lanes, tiled, pairs, a.lean)
+                       lanes, tiled, pairs)
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]

@@ -88,13 +88,13 @@ def force_kernel(nh: int, bptr: I, bcol: I, rval: F, hval: F, u: F, v: F, beta: 
 
 
 @wp.kernel
-def kick_kernel(j: int, nh: int, R: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I, Av: F,
-                Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
+def kick_kernel(j: int, nh: int, R: F, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F, cls: I,
+                Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
                 dt: wp.float64, lagrangian: int, nq: int, flag: I):
     t = wp.tid()
     i = t / nh
     k = t - nh * i
-    node_update(i, k, j, nh, node6(R, 6 * nh * i + k, nh), uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6,
+    node_update(i, k, j, nh, node6(R, 6 * nh * i + k, nh), uh_in, v_in, uh_out, v_out, mass, cls, Af,
                 hval, load_index, load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
@@ -113,8 +113,8 @@ class SplitBackend(WarpBackend):
         wp.launch(force_kernel, dim=3 * self.tab.n_nodes * nh, device=self.device, block_dim=self.threads,
                   inputs=[nh, c["bptr"], c["bcol"], self.rval, c["hval"], src[0], src[1], beta, self.R])
         wp.launch(kick_kernel, dim=self.tab.n_nodes * nh, device=self.device, block_dim=self.threads,
-                  inputs=[j, nh, self.R, src[0], src[1], dst[0], dst[1], c["mass"], c["cls"], c["Av"],
-                          c["Af"], c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces, self.taus,
+                  inputs=[j, nh, self.R, src[0], src[1], dst[0], dst[1], c["mass"], c["cls"],
+                          c["Af"], c["hval"], c["load_index"], c["load_table"], self.forces, self.taus,
                           self.fc0, omega, dt, lagrangian, nq, self.flag])
         self.cur = 1 - self.cur
 

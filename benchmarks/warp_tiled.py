@@ -160,7 +160,7 @@ def tile_block(b: int, kk: int, w: int, h: wp.float64, h2: wp.float64, local: I,
 @wp.kernel
 def tiled_kernel(n_nodes: int, P: int, kc: int, threads: int, n_chunks: int, stage_blocks: int, hptr: I, halo: I,
                  local: I, j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
-                 mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
+                 mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F,
                  fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """Step j of (patch, chunk) thread blocks: stage the halo's chunk of u_{n+1/2} (and with stage_blocks != 0 the
     patch's block values after it), then force and update."""
@@ -199,6 +199,6 @@ def tiled_kernel(n_nodes: int, P: int, kc: int, threads: int, n_chunks: int, sta
         f6 = tile_force(i, kk, w, h, bptr, local, bval, stage_blocks, bo)
         if beta > wp.float64(0.0):
             f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
-        node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index,
+        node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index,
                     load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
     barrier(0)  # the tile is reused by the block's next pass of Warp's grid-stride loop, should there be one

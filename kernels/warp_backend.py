@@ -6,7 +6,8 @@ that a thread block's neighbours are close in memory and, within windows of 64, 
 threads walk equally many blocks (``operators.node_order``), every array flat and read through ``ld``/``ldi``.
 A thread walks its node's blocks once, four at a time (``node_force``: the (A + h^2 C) and h S terms of K_h on
 the cos/sin pair of all three rows), then ``node_update`` adds the lumped per-node terms and loads and applies
-the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v'.
+the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v', with
+Av = 2 Af - Tb Tb+ and the displacement terms D6 from h and Omega, so that one table (Af) is read, not three.
 The per-node 6x6 tables are stored as their (r, theta) 4x4 and z 2x2 parts (``operators.split6``, 20 values).
 Threads of one node are consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one
 broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of
@@ -31,6 +32,7 @@ vec6d = wp.types.vector(length=6, dtype=wp.float64)
 F = wp.array(dtype=wp.float64)
 I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
+CODES = 32  # ``cls`` holds CODES x class index + constraint code (``operators.local_basis``: codes 0-31)
 GRAPHS = 8  # CUDA graphs kept, one per block length and starting buffer pair (a run uses two to four)
 
 
@@ -158,6 +160,38 @@ def apply20(M: F, b: int, st: int, y: vec6d):
 
 
 @wp.func
+def displacement6(h: wp.float64, omega: wp.float64, lagrangian: int, u: vec6d):
+    """D6 u per unit mass (``operators.displacement_terms``) from h and Omega: -Omega^2 B in the rotating frame
+    (Eq. 26), -Omega^2 [[B + h^2 M, -h G], [h G, B + h^2 M]] in the fixed one (Eq. 34); the table's products."""
+    w2 = omega * omega
+    e = wp.float64(0.0)
+    if lagrangian == 0:
+        e = wp.float64(1.0)
+    d = -w2 * (wp.float64(1.0) + e * h * h)
+    dz = -w2 * (e * h * h)
+    g = e * (wp.float64(2.0) * h * w2)
+    return vec6d(d * u[0] - g * u[4], d * u[1] + g * u[3], dz * u[2], g * u[1] + d * u[3], -g * u[0] + d * u[4],
+                 dz * u[5])
+
+
+@wp.func
+def project6(code: int, v: vec6d):
+    """Tb Tb+ v: v on a constraint class's subspace (``operators.local_basis``: bits 0-2 r, theta, z free, bit 3
+    the axis tie at h = 1, bit 4 no sin at h = 0)."""
+    if code == 8:
+        a = wp.float64(0.5) * (v[0] - v[4])
+        b = wp.float64(0.5) * (v[1] + v[3])
+        return vec6d(a, b, wp.float64(0.0), b, -a, wp.float64(0.0))
+    y = vec6d()
+    for s in range(2):
+        if s == 0 or (code & 16) == 0:
+            for c in range(3):
+                if (code >> c) & 1 == 1:
+                    y[3 * s + c] = v[3 * s + c]
+    return y
+
+
+@wp.func
 def bad6(y: vec6d):
     b = int(0)
     for q in range(6):
@@ -168,24 +202,28 @@ def bad6(y: vec6d):
 
 @wp.func
 def node_update(i: int, k: int, j: int, nh: int, f6: vec6d, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
-                cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+                cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
                 omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
     """Kick and drift of node i, harmonic k, given its elastic force f6 = K_h u (+ beta K_h v) (``node_kick``
     on the node's state read here)."""
     o = 6 * nh * i + k
-    node_kick(i, k, j, nh, f6, node6(uh_in, o, nh), node6(v_in, o, nh), uh_out, v_out, mass, cls, Av, Af, D6, hval,
+    node_kick(i, k, j, nh, f6, node6(uh_in, o, nh), node6(v_in, o, nh), uh_out, v_out, mass, cls, Af, hval,
               load_index, load_table, forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
 @wp.func
 def node_kick(i: int, k: int, j: int, nh: int, f6: vec6d, u6: vec6d, v6: vec6d, uh_out: F, v_out: F, mass: F,
-              cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
+              cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F,
               omega: wp.float64, dt: wp.float64, lagrangian: int, nq: int, flag: I):
     """Kick and drift of node i, harmonic k, from its state (u6 = u_{n+1/2}, v6 = v_n) and elastic force f6: the
-    lumped per-node terms, the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame), Omega^2 c0 / 2."""
+    lumped per-node terms (``displacement6``), the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame),
+    Omega^2 c0 / 2; then v' = Av v + dt/m Af R as Af (2 v + dt/m R) - Tb Tb+ v (``project6``): with
+    P = (I + a)^-1, Av = Tb P (I - a) Tb+ = 2 Af - Tb Tb+ (``operators.kick_matrices``), one table instead of two.
+    cls holds CODES x class + constraint code for each (node, harmonic)."""
     h = ld(hval, k)
     o = 6 * nh * i + k
-    r6 = -f6 - ld(mass, i) * apply20(D6, k, nh, u6)
+    m = ld(mass, i)
+    r6 = -f6 - m * displacement6(h, omega, lagrangian, u6)
     li = ldi(load_index, i)
     if li >= 0:
         fr = wp.float64(0.0)
@@ -208,8 +246,8 @@ def node_kick(i: int, k: int, j: int, nh: int, f6: vec6d, u6: vec6d, v6: vec6d, 
     if h == wp.float64(0.0):
         r6 = r6 + vec6d(ld(fc0, 3 * i), ld(fc0, 3 * i + 1), ld(fc0, 3 * i + 2),
                         wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    base = 20 * nh * ldi(cls, nh * i + k) + k
-    vn = apply20(Av, base, nh, v6) + (dt / ld(mass, i)) * apply20(Af, base, nh, r6)
+    c = ldi(cls, nh * i + k)
+    vn = apply20(Af, 20 * nh * (c / CODES) + k, nh, wp.float64(2.0) * v6 + (dt / m) * r6) - project6(c % CODES, v6)
     un = u6 + dt * vn
     store6(v_out, o, nh, vn)
     store6(uh_out, o, nh, un)
@@ -219,7 +257,7 @@ def node_kick(i: int, k: int, j: int, nh: int, f6: vec6d, u6: vec6d, v6: vec6d, 
 
 @wp.func
 def node_step(i: int, k: int, j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F,
-              uh_out: F, v_out: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I,
+              uh_out: F, v_out: F, mass: F, cls: I, Af: F, hval: F, load_index: I,
               load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
               beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """One step of node i, harmonic k (all arrays flat: state (dof, cos/sin, h), tables harmonic fastest)."""
@@ -227,26 +265,26 @@ def node_step(i: int, k: int, j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in:
     f6 = node_force(i, k, nh, h, bptr, bcol, bval, uh_in)
     if beta > wp.float64(0.0):
         f6 = f6 + beta * node_force(i, k, nh, h, bptr, bcol, bval, v_in)
-    node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval, load_index, load_table,
+    node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index, load_table,
                 forces, taus, fc0, omega, dt, lagrangian, nq, flag)
 
 
 @wp.kernel
 def step_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, uh_out: F, v_out: F,
-                mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I, load_table: F,
+                mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F,
                 forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64,
                 lagrangian: int, nq: int, flag: I):
     """CUDA: step j of a block for every (node, harmonic) thread."""
     t = wp.tid()
     i = t / nh
     k = t - nh * i
-    node_step(i, k, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Av, Af, D6, hval,
+    node_step(i, k, j, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval,
               load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 @wp.kernel
-def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, D6: F, hval: F, fc0: F,
-                  dt: wp.float64, parts: F):
+def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, hval: F, fc0: F,
+                  omega: wp.float64, dt: wp.float64, lagrangian: int, parts: F):
     """Thread (node i, harmonic k)'s terms of ``integrator.energy_sums`` (w m v.v, w u.K_eff u, w v.K_eff v,
     u~.Omega^2 c0 / 2, w = 2 at h = 0) at parts[4 t ..], with u = u_{n+1/2} - dt/2 v (K u from K u_{n+1/2} and K v)."""
     t = wp.tid()
@@ -259,8 +297,8 @@ def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, D6: 
     v6 = node6(v, o, nh)
     u6 = node6(uh, o, nh) - half * v6
     fv = node_force(i, k, nh, h, bptr, bcol, bval, v)
-    ku = node_force(i, k, nh, h, bptr, bcol, bval, uh) - half * fv + m * apply20(D6, k, nh, u6)
-    kv = fv + m * apply20(D6, k, nh, v6)
+    ku = node_force(i, k, nh, h, bptr, bcol, bval, uh) - half * fv + m * displacement6(h, omega, lagrangian, u6)
+    kv = fv + m * displacement6(h, omega, lagrangian, v6)
     w = wp.float64(1.0)
     work = wp.float64(0.0)
     if h == wp.float64(0.0):
@@ -274,7 +312,7 @@ def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, D6: 
 
 @wp.kernel
 def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, uh_a: F, v_a: F,
-                 uh_b: F, v_b: F, mass: F, cls: I, Av: F, Af: F, D6: F, hval: F, load_index: I,
+                 uh_b: F, v_b: F, mass: F, cls: I, Af: F, hval: F, load_index: I,
                  load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64,
                  beta: wp.float64, lagrangian: int, nq: int, flag: I):
     """CPU: a whole block of steps in one launch (serial loops; even steps a -> b, odd b -> a)."""
@@ -282,17 +320,19 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, 
         for i in range(n_nodes):
             for k in range(nh):
                 if s % 2 == 0:
-                    node_step(i, k, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Af,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
                 else:
-                    node_step(i, k, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
+                    node_step(i, k, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Af,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
 class WarpBackend:
-    # CUDA threads a block: at 128 registers a thread (sm_90, benchmarks/kernel_resources.py) an SM holds 16 warps
-    # in blocks of 128 or 256
-    threads = 128
+    # CUDA threads a block: None = the fastest of THREADS, timed on this card at the first graph (``_tune``); the
+    # best differs with the grid (H100, default wheelset: 32 at H = 8, 96 at H = 16, 128 at H = 32, 3-8 % apart;
+    # benchmarks/results/kernels_h100.md). At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
+    threads: int | None = None
+    THREADS = (32, 64, 96, 128)
 
     def __init__(self, tab: StepTables, device: str):
         wp.init()
@@ -310,7 +350,7 @@ class WarpBackend:
 
         self.const = dict(
             bptr=arr(nt.bptr, wp.int32), bcol=arr(nt.bcol, wp.int32), bval=arr(nt.bval), mass=arr(nt.mass),
-            cls=arr(nt.cls, wp.int32), Av=arr(nt.Av), Af=arr(nt.Af), D6=arr(nt.D6), hval=arr(tab.harmonics),
+            cls=arr(CODES * nt.cls + np.asarray(tab.codes)[nt.cls], wp.int32), Af=arr(nt.Af), hval=arr(tab.harmonics),
             load_index=arr(nt.load_index, wp.int32), load_table=arr(nt.load_table))
         self.fc0 = arr(nt.fc0)
         shape = 6 * N * nh  # (dof, cos/sin, harmonic), flat
@@ -349,21 +389,21 @@ class WarpBackend:
     def energy_sums(self):
         uh, v = self.bufs[self.cur]
         c = self.const
-        wp.launch(energy_kernel, dim=self.tab.n_nodes * self.tab.nh, device=self.device, block_dim=self.threads,
-                  inputs=[self.tab.nh, c["bptr"], c["bcol"], c["bval"], uh, v, c["mass"], c["D6"], c["hval"],
-                          self.fc0, self.scalars[1], self.parts])
+        wp.launch(energy_kernel, dim=self.tab.n_nodes * self.tab.nh, device=self.device, block_dim=self.block_dim,
+                  inputs=[self.tab.nh, c["bptr"], c["bcol"], c["bval"], uh, v, c["mass"], c["hval"],
+                          self.fc0, self.scalars[0], self.scalars[1], self.scalars[3], self.parts])
         return self.parts.numpy().reshape(-1, 4).sum(axis=0)
 
     def _step_inputs(self, j, src, dst):
         c = self.const
         return [j, self.tab.nh, c["bptr"], c["bcol"], c["bval"], src[0], src[1], dst[0], dst[1], c["mass"],
-                c["cls"], c["Av"], c["Af"], c["D6"], c["hval"], c["load_index"], c["load_table"], self.forces,
+                c["cls"], c["Af"], c["hval"], c["load_index"], c["load_table"], self.forces,
                 self.taus, self.fc0, *self.scalars, self.flag]
 
     def _launch(self, j):
         src, dst = self.bufs[self.cur], self.bufs[1 - self.cur]
         wp.launch(step_kernel, dim=self.tab.n_nodes * self.tab.nh, inputs=self._step_inputs(j, src, dst),
-                  device=self.device, block_dim=self.threads)
+                  device=self.device, block_dim=self.block_dim)
         self.cur = 1 - self.cur
 
     def advance(self, forces, taus):
@@ -375,8 +415,39 @@ class WarpBackend:
         else:
             self._advance_graph(m)
 
+    @property
+    def block_dim(self) -> int:
+        """CUDA threads a block of the launches: the tuned or set ``threads``, else the largest candidate."""
+        return self.threads or self.THREADS[-1]
+
+    def _tune(self, steps: int = 32, reps: int = 5) -> int:
+        """CUDA: the block size of THREADS whose graph of ``steps`` step launches replays fastest (best of reps), run
+        on copies of the state and flag (the run's own are left as they are)."""
+        import time
+
+        bufs = [[wp.clone(x) for x in pair] for pair in self.bufs]
+        flag = wp.zeros_like(self.flag)
+        dim = self.tab.n_nodes * self.tab.nh
+        best = {}
+        for tb in self.THREADS:
+            with wp.ScopedCapture(device=self.device) as cap:
+                for j in range(steps):
+                    wp.launch(step_kernel, dim=dim, device=self.device, block_dim=tb,
+                              inputs=[*self._step_inputs(j, bufs[j % 2], bufs[1 - j % 2])[:-1], flag])
+            times = []
+            for _ in range(reps + 1):  # the first replay warms up
+                t0 = time.perf_counter()
+                wp.capture_launch(cap.graph)
+                wp.synchronize_device(self.device)
+                times.append(time.perf_counter() - t0)
+            best[tb] = min(times[1:])
+        return min(best, key=best.get)
+
     def _advance_graph(self, m):
-        """CUDA: the m steps as one graph launch, captured at the first block of m steps from this buffer pair."""
+        """CUDA: the m steps as one graph launch, captured at the first block of m steps from this buffer pair (the
+        block size tuned before the first)."""
+        if self.threads is None:
+            self.threads = self._tune()
         key = (m, self.cur)
         if key not in self.graphs:
             if len(self.graphs) >= GRAPHS:
@@ -393,7 +464,7 @@ class WarpBackend:
         c = self.const
         wp.launch(block_kernel, dim=1, device=self.device,
                   inputs=[m, self.tab.n_nodes, self.tab.nh, c["bptr"], c["bcol"], c["bval"],
-                          a[0], a[1], b[0], b[1], c["mass"], c["cls"], c["Av"], c["Af"], c["D6"], c["hval"],
+                          a[0], a[1], b[0], b[1], c["mass"], c["cls"], c["Af"], c["hval"],
                           c["load_index"], c["load_table"], self.forces, self.taus, self.fc0, *self.scalars,
                           self.flag])
         if m % 2:

@@ -101,43 +101,6 @@ def test_step_anatomy_pairs_and_ahead_kernels_are_the_step(H, damping):
         assert np.isfinite(o).all() and np.abs(o - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
 
 
-@pytest.mark.parametrize("frame, damping", [("lagrangian", None), ("eulerian", (50.0, 1e-8)), ("eulerian", None)])
-def test_step_anatomy_lean_kernel_is_the_step(frame, damping):
-    """``lean_kernel`` (D6 u from h and Omega, Av = 2 Af - Tb Tb+) gives the product's state after one step to
-    rounding in both frames, with and without damping, with loads, from a state that violates the constraints
-    (so ``project6`` must match Av's projection for every class: free, fixed, h = 0, the h = 1 axis tie)."""
-    import numpy as np
-    import step_anatomy
-
-    from flexwheel.kernels import make_integrator
-    from flexwheel.kernels import verify as V
-    from flexwheel.kernels.warp_backend import step_kernel
-
-    H = 3
-    model = V.verification_model(0.08, 1)
-    it = make_integrator(model, V.omega_of(model, 300.0), H, frame=frame, backend="warp", damping=damping)
-    rng = np.random.default_rng(5)
-    it.set_state(rng.standard_normal((H + 1, 2, model.n)) * 1e-6, rng.standard_normal((H + 1, 2, model.n)) * 1e-3)
-    b = it._b
-    b.forces.assign(rng.standard_normal(b.forces.shape[0]) * 1e5)
-    b.taus.assign(rng.random(b.taus.shape[0]) * 1e-3)
-    src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
-    for x, scale in zip(src, (1e-6, 1e-3)):  # raw, so constrained components too (set_state projects them out)
-        x.assign(rng.standard_normal(x.shape[0]) * scale)
-    N, nh = b.tab.n_nodes, b.tab.nh
-    codes = np.asarray(b.tab.codes)[b.nodes.cls]
-    assert {8, 16 | 7}.issubset(set(codes.ravel())) and (codes & 7 != 7).any()
-    code = wp.array(codes.ravel().astype(np.int32), dtype=wp.int32, device=b.device)
-    out = []
-    for kernel, extra in ((step_kernel, []), (step_anatomy.lean_kernel, [code])):
-        for x in dst:
-            x.fill_(np.nan)
-        wp.launch(kernel, dim=N * nh, inputs=[*b._step_inputs(0, src, dst), *extra], device=b.device)
-        out.append(np.concatenate([x.numpy() for x in dst]))
-    assert np.isfinite(out[0]).all() and np.abs(out[0]).max() > 0
-    assert np.isfinite(out[1]).all() and np.abs(out[1] - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
-
-
 def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
     """step_anatomy.hilbert_order: on a 4 x 4 grid the curve's unit steps from a corner; ``use_order`` points the
     node tables at it (a permutation, windows sorted by block count) and "rcm" gives the product's order back."""

@@ -289,10 +289,35 @@ def test_warp_cuda_step_kernel_runs_right_on_the_cpu(monkeypatch):
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+@pytest.mark.parametrize("frame, damping", [("lagrangian", None), ("eulerian", (50.0, 1e-8)), ("eulerian", None)])
+def test_warp_kick_without_Av_and_D6_tables_is_the_reference_kick(vmodel, omega, frame, damping):
+    """Warp's update reads only Af (Av = 2 Af - Tb Tb+, D6 u from h and Omega): from a raw state that violates
+    the constraints (set_state would project it), so that ``project6`` must reproduce Av's projection for every
+    class (free, clamped, h = 0, the h = 1 axis tie), two loaded steps agree with the NumPy reference's tables."""
+    from flexwheel.kernels.warp_backend import CODES
+
+    its = {b: make_integrator(vmodel, omega, H, frame=frame, backend=b, damping=damping) for b in ("numpy", "warp")}
+    codes = np.asarray(its["warp"]._tab.codes)[its["warp"]._b.nodes.cls]
+    assert {8, 16 | 7}.issubset(set(codes.ravel())) and (codes & 7 != 7).any()
+    assert np.all(its["warp"]._b.const["cls"].numpy() % CODES == codes.ravel())
+    rng = np.random.default_rng(5)
+    shape = (vmodel.n, H + 1, 2)
+    uh, v = rng.standard_normal(shape) * 1e-6, rng.standard_normal(shape) * 1e-3
+    forces = rng.standard_normal((2, 2, its["warp"]._b.nq // 2)) * 1e5
+    out = {}
+    for name, it in its.items():
+        it._b.set(uh, v)
+        it._b.advance(forces.reshape(2, -1), np.array([1e-4, 3e-4]))
+        out[name] = np.concatenate([x.ravel() for x in it._b.get()])
+    assert np.abs(out["warp"] - out["numpy"]).max() <= 1e-13 * np.abs(out["numpy"]).max()
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega):
     """The CUDA path's graphs (one per block length and starting buffer pair) run on Warp's CPU device with the
     capture emulated (the launches recorded, then replayed): blocks of 256, 131, 1, 131 and 256 steps give the
-    NumPy reference's state, the second 131-step block replays the first one's graph, the last 256 a new one."""
+    NumPy reference's state, the second 131-step block replays the first one's graph, the last 256 a new one; the
+    block size is tuned first (``_tune``: one graph a candidate, replayed on copies of the state)."""
     import flexwheel.kernels.warp_backend as wb
 
     launch, replays = wb.wp.launch, []
@@ -329,7 +354,10 @@ def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega
             done += n
         states.append(it.state())
     assert sorted(it._b.graphs) == [(1, 1), (131, 0), (256, 0), (256, 1)]
-    assert len(replays) == 5 and replays[1] == replays[3] and len(set(replays)) == 4
+    tune, run = replays[:-5], replays[-5:]
+    assert run[1] == run[3] and len(set(run)) == 4 and not set(run) & set(tune)
+    # the block size was tuned once, before the first graph, on copies (the state above is the reference's)
+    assert len(set(tune)) == len(wb.WarpBackend.THREADS) and it._b.threads in wb.WarpBackend.THREADS
     for a, b in zip(*states):
         assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
 
@@ -391,7 +419,7 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
     dtc = make_integrator(vmodel, step_anatomy.OMEGA, H).dt_critical
     rows, sizes = step_anatomy.anatomy(vmodel, dtc, H, caps=(64,), threads=(64,), chunks=(1, 3), device="cpu",
                                        steps=2, reps=1, widths=("w2", "w1", "l2", "l2w2", "w8", "pre", "w8pre"))
-    assert [r["part"] for r in rows] == ["stream", "update", "force", "step", "step w2", "step w1", "step l2",
+    assert [r["part"] for r in rows] == ["stream", "update", "force", "launch", "step", "step w2", "step w1", "step l2",
                                          "step l2w2", "step w8", "step pre", "step w8pre", "step r64", "chunked x1",
                                          "chunked x3"]
     diff = {r["part"]: r["diff"] for r in rows if r["diff"] is not None}
@@ -403,8 +431,8 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
     rows, _ = step_anatomy.anatomy(quad, make_integrator(quad, step_anatomy.OMEGA, 1).dt_critical, 1, caps=(),
                                    threads=(64,), device="cpu", steps=2, reps=1, widths=("w8", "w8pre"),
                                    parts_alone=False)
-    assert [r["part"] for r in rows] == ["step", "step w8", "step w8pre"]
-    assert 0 < max(r["diff"] for r in rows) < 1e-14
+    assert [r["part"] for r in rows] == ["launch", "step", "step w8", "step w8pre"]
+    assert 0 < max(r["diff"] for r in rows if r["diff"] is not None) < 1e-14
     tab = make_integrator(vmodel, step_anatomy.OMEGA, H, dt_critical=dtc)._tab
     assert sizes["step"] == tab.bytes_per_step() and sizes["state"] == 4 * 6 * tab.n_nodes * tab.nh * 8
 
