@@ -178,17 +178,17 @@ def displacement6(h: wp.float64, omega: wp.float64, lagrangian: int, u: vec6d):
 def project6(code: int, v: vec6d):
     """Tb Tb+ v: v on a constraint class's subspace (``operators.local_basis``: bits 0-2 r, theta, z free, bit 3
     the axis tie at h = 1, bit 4 no sin at h = 0)."""
+    zero = wp.float64(0.0)
     if code == 8:
         a = wp.float64(0.5) * (v[0] - v[4])
         b = wp.float64(0.5) * (v[1] + v[3])
-        return vec6d(a, b, wp.float64(0.0), b, -a, wp.float64(0.0))
-    y = vec6d()
-    for s in range(2):
-        if s == 0 or (code & 16) == 0:
-            for c in range(3):
-                if (code >> c) & 1 == 1:
-                    y[3 * s + c] = v[3 * s + c]
-    return y
+        return vec6d(a, b, zero, b, -a, zero)
+    r = (code & 1) != 0
+    t = (code & 2) != 0
+    z = (code & 4) != 0
+    sin = (code & 16) == 0
+    return vec6d(wp.where(r, v[0], zero), wp.where(t, v[1], zero), wp.where(z, v[2], zero),
+                 wp.where(r and sin, v[3], zero), wp.where(t and sin, v[4], zero), wp.where(z and sin, v[5], zero))
 
 
 @wp.func
