@@ -6,8 +6,8 @@ Warp compiles each module ahead of time with its own NVRTC (``wp.compile_aot_mod
 registers per thread are read from the cubin's ``.nv.info`` attributes (EIATTR_REGCOUNT), the resident warps per
 SM follow from the 64 K registers of an SM (allocation in units of 8 registers a thread, whole blocks).
 With ``--mesh``: how evenly the node order (``operators.node_order``) loads a warp of (node, harmonic) threads,
-as the block-iterations the warps run (each its slowest thread's) over the fewest (each thread's own), for plain
-reverse Cuthill-McKee (window 1) and the product's windows, and the mean distance of a block's two nodes; and the
+as the block-iterations the warps run (each its slowest thread's) over the fewest (each thread's own), for the
+product's curve alone (window 1) and with its windows, and the mean distance of a block's two nodes; and the
 chain of dependent global loads a warp's force loop waits for (``load_chains``)."""
 from __future__ import annotations
 

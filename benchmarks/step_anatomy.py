@@ -1,7 +1,7 @@
 """Where the Warp CUDA step's time goes: its parts timed alone, and register-capped copies of the whole step.
 
     python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80] [--threads 128,256]
-        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9,14x9b] [--order rcm|hilbert|hilbertW]
+        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9,14x9b] [--order hilbertW|rcmW]
         [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
@@ -24,10 +24,10 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   walking one contiguous chunk of (node, harmonic) pairs (``chunk_kernel``); ``step lanesL``: L threads a (node,
   harmonic) pair, each walking every L-th block of the node, their forces summed by warp shuffles and the update
   run by the first (``lanes_kernel``); each at every block size asked. Every step variant's state after one step
-  is compared with the product's ("diff vs step"). ``--order hilbert``: every kernel on nodes numbered along a
-  Hilbert curve through their (r, z) (compact patches: a 14-node thread block at H = 8 reads 41 distinct nodes'
-  state on the default wheelset against 81 in the product's RCM order), ``hilbertW`` then sorted by block count
-  in windows of W (``hilbert_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
+  is compared with the product's ("diff vs step"). ``--order``: every kernel on nodes numbered along the Hilbert
+  curve through their (r, z) (``hilbertW``; the product's is hilbert16) or in reverse Cuthill-McKee order
+  (``rcmW``; the product's before the seventh session was rcm64), then by block count in windows of W
+  (``operators.node_order``); compare with a run of the default order in the same call. ``tiled PxKC``:
   the neighbours' state staged in shared memory a thread block of P nodes x kc harmonics (``warp_tiled``; its
   patch halos fit the tile in Hilbert order, e.g. 14x9, 28x9, 7x17); ``tiled PxKCb``: the patch's block values
   staged in the tile too (``warp_tiled.tiles(blocks=True)``).
@@ -584,43 +584,13 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
     return rows, sizes
 
 
-def hilbert_order(nodes: np.ndarray, blocks=None, window: int = 1, bits: int = 16) -> np.ndarray:
-    """A node permutation (new -> old) along the Hilbert curve through the nodes' (r, z), so that a thread
-    block's nodes form a compact patch (fewer distinct neighbours than an RCM stripe of as many nodes), then, as
-    ``operators.node_order``, nodes with more ``blocks`` (a count per node) first within windows of ``window``."""
-    xy = nodes[:, :2] - nodes[:, :2].min(axis=0)
-    x, y = (np.round(xy / xy.max() * (2**bits - 1)).astype(np.int64).T)
-    d = np.zeros_like(x)
-    n = 1 << bits
-    s = n >> 1
-    while s:
-        rx, ry = (x & s) > 0, (y & s) > 0
-        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
-        flip = ~ry & rx
-        x[flip], y[flip] = n - 1 - x[flip], n - 1 - y[flip]
-        swap = ~ry
-        x[swap], y[swap] = y[swap], x[swap].copy()
-        s >>= 1
-    curve = np.argsort(d, kind="stable")
-    if window <= 1:
-        return curve
-    return curve[np.lexsort((-np.asarray(blocks)[curve], np.arange(len(curve)) // window))]
-
-
-def use_order(model, name: str) -> None:
-    """Point ``operators.node_order`` (read by ``NodeTables.of``) at the order ``name``: "rcm" (the product's),
-    "hilbert" or "hilbertW" (Hilbert, then block count within windows of W)."""
-    if name == "rcm":
-        operators.node_order = PRODUCT_ORDER
-        return
-    tail = name[len("hilbert"):]
-    if not name.startswith("hilbert") or not (tail == "" or tail.isdigit() and int(tail) >= 1):
-        raise ValueError(f"order: expected rcm, hilbert or hilbertW (W >= 1), got {name!r}")
-    operators.node_order = lambda tab, window=None: hilbert_order(
-        model.mesh.nodes, np.diff(operators.node_graph(tab).indptr), int(tail or 1))
-
-
-PRODUCT_ORDER = operators.node_order
+def use_order(name: str) -> None:
+    """Number the nodes (``operators.node_order``, read by ``NodeTables.of``) by ``name``: "hilbertW" or "rcmW",
+    the curve then block count within windows of W ("hilbert16" is the product's; "hilbert", "rcm": W = 1)."""
+    m = re.fullmatch(r"(hilbert|rcm)([1-9][0-9]*)?", name)
+    if not m:
+        raise ValueError(f"order: expected hilbertW or rcmW (W >= 1, e.g. hilbert16, rcm64), got {name!r}")
+    operators.NODE_CURVE, operators.NODE_WINDOW = m[1], int(m[2] or 1)
 
 
 def main(argv=None) -> int:
@@ -642,9 +612,9 @@ def main(argv=None) -> int:
                    "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
-    p.add_argument("--window", type=int, default=None,
-                   help="node-order window (operators.NODE_WINDOW; 1 = plain reverse Cuthill-McKee)")
-    p.add_argument("--order", default="rcm", help="node order: rcm (the product's), hilbert, hilbertW (hilbert_order)")
+    p.add_argument("--order", default=f"{operators.NODE_CURVE}{operators.NODE_WINDOW}",
+                   help="node order: hilbertW or rcmW, the curve then block count in windows of W (use_order; "
+                   "default: the product's)")
     p.add_argument("--steps", type=int, default=STEPS, help="launches a graph")
     p.add_argument("--reps", type=int, default=20)
     p.add_argument("--out")
@@ -668,10 +638,8 @@ def main(argv=None) -> int:
     if a.device == "cuda" and not wp.is_cuda_available():
         print("step_anatomy: no CUDA device (use --device cpu to check the kernels run)", file=sys.stderr)
         return 2
-    if a.window is not None:
-        operators.NODE_WINDOW = a.window
     model, dtc = load_model(a.mesh)
-    use_order(model, a.order)
+    use_order(a.order)
     caps = [int(x) for x in a.caps.split(",") if x]
     threads = [int(x) for x in a.threads.split(",")]
     chunks = [int(x) for x in a.chunks.split(",") if x]
@@ -681,7 +649,7 @@ def main(argv=None) -> int:
     bw = copy_bandwidth("cuda:0" if a.device == "cuda" else "cpu")
     dev = wp.get_device("cuda:0" if a.device == "cuda" else "cpu")
     lines = [f"# Anatomy of the Warp CUDA step, default wheelset ({model.n} dofs), 300 km/h", "",
-             f"node order: {a.order}; window (rcm): {operators.NODE_WINDOW}", "",
+             f"node order: {a.order} (curve, window)", "",
              f"device: {dev.name}, {dev.sm_count} SMs; copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
              f"graphs of {STEPS} launches; times are per launch (one step)", "",
              "| H | part | threads | us | GB/s of its counted bytes | % of copy | GB/s gathered | diff vs step |",

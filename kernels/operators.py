@@ -45,7 +45,7 @@ class KernelInputs:
     """What the kernels need from a lumped AxisymmetricModel; savable without gmsh (``save``/``load``)."""
 
     node_mass: np.ndarray  # (N,)
-    radius: np.ndarray  # (N,) node r
+    rz: np.ndarray  # (N, 2) node (r, z): the kernels' node order follows them (``node_order``)
     A: sp.csr_array
     C: sp.csr_array
     S: sp.csr_array
@@ -72,7 +72,7 @@ class KernelInputs:
         for name in "ACS":
             Mx = getattr(self, name)
             arrs.update({f"{name}_data": Mx.data, f"{name}_indices": Mx.indices, f"{name}_indptr": Mx.indptr})
-        np.savez(path, node_mass=self.node_mass, radius=self.radius, c0=self.c0, axis_nodes=self.axis_nodes,
+        np.savez(path, node_mass=self.node_mass, rz=self.rz, c0=self.c0, axis_nodes=self.axis_nodes,
                  loads=self.loads, **arrs, **free)
 
     @classmethod
@@ -81,7 +81,7 @@ class KernelInputs:
         n = 3 * len(d["node_mass"])
         mats = {k: sp.csr_array((d[f"{k}_data"], d[f"{k}_indices"], d[f"{k}_indptr"]), shape=(n, n)) for k in "ACS"}
         free = {int(k[5:]): d[k] for k in d.files if k.startswith("free_")}
-        return cls(d["node_mass"], d["radius"], mats["A"], mats["C"], mats["S"], d["c0"], free, d["axis_nodes"],
+        return cls(d["node_mass"], d["rz"], mats["A"], mats["C"], mats["S"], d["c0"], free, d["axis_nodes"],
                    d["loads"])
 
     def free_dofs(self, h: int) -> np.ndarray:
@@ -106,7 +106,7 @@ def kernel_inputs(model, harmonics) -> KernelInputs:
     for c, p in enumerate(contacts):
         loads[:, c, 0] = model.point_force(p, (-1.0, 0.0, 0.0))
         loads[:, c, 1] = model.point_force(p, (0.0, 0.0, 1.0))
-    return KernelInputs(m.copy(), nodes[:, 0].copy(), model.A.tocsr(), model.C.tocsr(), model.S.tocsr(),
+    return KernelInputs(m.copy(), nodes[:, :2].copy(), model.A.tocsr(), model.C.tocsr(), model.S.tocsr(),
                         np.asarray(model.c0, float).copy(), {h: model.free_dofs(h) for h in harmonics},
                         np.asarray(model.axis_nodes), loads)
 
@@ -121,10 +121,14 @@ PAIR = (0, 1, 3, 4)
 AXIAL = (2, 5)
 
 
-# Nodes a window of the GPU order (``node_order``): sorting by block count within 64 RCM-ordered nodes leaves a
-# warp's threads walking equally many blocks (the warps' loops run 1.01-1.04x the fewest block-iterations instead of
-# 1.18-1.55x on the default wheelset at H = 32-8) and keeps neighbours close (34 nodes apart on average, not 30).
-NODE_WINDOW = 64
+# The GPU order (``node_order``): nodes along a Hilbert curve through (r, z), so that a thread block's nodes are a
+# compact patch of the section (a 14-node block at H = 8 reads 41 distinct nodes' state on the default wheelset, 81
+# in reverse Cuthill-McKee's stripes), then sorted by block count within windows of NODE_WINDOW, so that a warp's
+# threads walk equally many blocks. On the H100 (benchmarks/results/kernels_h100.md, seventh session) the step is
+# 8 % faster than in RCM order (windows of 64, the order before) at H = 8, 3 % at H = 16, the same at H = 32;
+# windows of 16 beat 1 (a pure curve) and 64.
+NODE_WINDOW = 16
+NODE_CURVE = "hilbert"  # or "rcm" (reverse Cuthill-McKee of the node graph), for comparison
 
 
 def node_graph(tab: "StepTables") -> sp.csr_array:
@@ -134,21 +138,46 @@ def node_graph(tab: "StepTables") -> sp.csr_array:
     return sp.csr_array((np.ones(len(rows)), (rows, tab.indices // 3)), shape=(N, N))  # duplicates summed
 
 
-def node_order(tab: "StepTables", window: int | None = None) -> np.ndarray:
-    """A node permutation (new -> old) for the node-block kernels: reverse Cuthill-McKee of the node graph, so
-    that coupled nodes are close, then within each window of ``window`` nodes (``NODE_WINDOW``) the nodes
-    with more blocks first (a stable sort), so that the threads of a GPU warp walk equally many blocks.
+def hilbert_curve(rz: np.ndarray, bits: int = 16) -> np.ndarray:
+    """A node permutation (new -> old) along the Hilbert curve through points rz (N, 2), on a 2^bits grid over
+    their bounding box (ties in curve position kept in input order)."""
+    xy = rz - rz.min(axis=0)
+    x, y = np.round(xy / max(xy.max(), np.finfo(float).tiny) * (2**bits - 1)).astype(np.int64).T
+    d = np.zeros_like(x)
+    n = 1 << bits
+    s = n >> 1
+    while s:
+        rx, ry = (x & s) > 0, (y & s) > 0
+        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        flip = ~ry & rx
+        x[flip], y[flip] = n - 1 - x[flip], n - 1 - y[flip]
+        swap = ~ry
+        x[swap], y[swap] = y[swap], x[swap].copy()
+        s >>= 1
+    return np.argsort(d, kind="stable")
 
-    The default mesher numbers nodes with neighbours ~500 apart on average; after it ~30, so the neighbours a
-    group of GPU threads reads are mostly in cache."""
+
+def node_order(tab: "StepTables", window: int | None = None, curve: str | None = None) -> np.ndarray:
+    """A node permutation (new -> old) for the node-block kernels: the nodes along ``curve`` (``NODE_CURVE``:
+    "hilbert", ``hilbert_curve`` through their (r, z); "rcm", reverse Cuthill-McKee of the node graph), then
+    within each window of ``window`` nodes (``NODE_WINDOW``) the nodes with more blocks first (a stable sort).
+
+    The default mesher numbers nodes with neighbours ~500 apart on average; either curve puts them a few tens
+    apart, so the neighbours a group of GPU threads reads are mostly in cache."""
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
     N = tab.n_nodes
     w = NODE_WINDOW if window is None else int(window)
+    kind = NODE_CURVE if curve is None else curve
     G = node_graph(tab)
-    rcm = reverse_cuthill_mckee(G, symmetric_mode=True).astype(np.int64)
-    blocks = np.diff(G.indptr)[rcm]  # a node's neighbours (itself included) = its blocks
-    return rcm[np.lexsort((-blocks, np.arange(N) // max(w, 1)))]  # by window, then more blocks first (stable)
+    if kind == "hilbert":
+        base = hilbert_curve(np.asarray(tab.rz, float))
+    elif kind == "rcm":
+        base = reverse_cuthill_mckee(G, symmetric_mode=True).astype(np.int64)
+    else:
+        raise KernelError(f"node order curve: expected 'hilbert' or 'rcm', got {kind!r}")
+    blocks = np.diff(G.indptr)[base]  # a node's neighbours (itself included) = its blocks
+    return base[np.lexsort((-blocks, np.arange(N) // max(w, 1)))]  # by window, then more blocks first (stable)
 
 
 def node_blocks(tab: "StepTables", order=None):
@@ -357,6 +386,7 @@ class StepTables:
     fc0: np.ndarray  # (3N,) Omega^2 c0 / 2 (h = 0 only)
     lagrangian: int
     codes: np.ndarray  # (ncls,) constraint code of each class (``local_basis``)
+    rz: np.ndarray  # (N, 2) node (r, z)
 
     @property
     def n_nodes(self) -> int:
@@ -394,7 +424,7 @@ def step_tables(inp: KernelInputs, harmonics, omega: float, frame: str, dt: floa
     table = inp.loads.reshape(inp.n_nodes, 3, inp.n_contacts, 2)[loaded].copy()
     return StepTables(np.array(hs, float), float(omega), frame, float(dt), float(alpha), float(beta), indptr, indices,
                       a, c, s, inp.node_mass.astype(float), cls, Av, Af, D6, load_index, table,
-                      0.5 * omega**2 * inp.c0, int(frame == "lagrangian"), uniq)
+                      0.5 * omega**2 * inp.c0, int(frame == "lagrangian"), uniq, np.asarray(inp.rz, float))
 
 
 def kick_tables(codes, hs, omega, frame, alpha, dt):

@@ -1,5 +1,5 @@
 """Taichi backend (arch cpu and cuda), float64: the same per-(node, harmonic) step as the Warp backend, on the
-same inputs (``operators.NodeTables``: node blocks, RCM node order, split 6x6 tables, state (dof, cos/sin, h)).
+same inputs (``operators.NodeTables``: node blocks, the same node order, split 6x6 tables, state (dof, cos/sin, h)).
 
 One kernel launch runs UNROLL steps: its body is UNROLL top-level parallel loops over (node, harmonic)
 (unrolled with ti.static), which Taichi runs one after the other with a device-wide barrier between them,

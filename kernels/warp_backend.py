@@ -1,9 +1,9 @@
 """Warp backend (devices 'cpu' and 'cuda'): one kernel thread per (node, harmonic), float64.
 
 Inputs are ``operators.NodeTables``: A, C, S as 3x3 node blocks of their 12 structural non-zeros (~11 blocks a
-node on the default wheelset, 12 consecutive values each), the nodes renumbered by reverse Cuthill-McKee so
-that a thread block's neighbours are close in memory and, within windows of 64, by block count so that a warp's
-threads walk equally many blocks (``operators.node_order``), every array flat and read through ``ld``/``ldi``.
+node on the default wheelset, 12 consecutive values each), the nodes renumbered along a Hilbert curve through (r, z)
+so that a thread block's neighbours are close in memory and, within windows of 16, by block count so that a
+warp's threads walk equally many blocks (``operators.node_order``), every array flat and read through ``ld``/``ldi``.
 A thread walks its node's blocks once, four at a time (``node_force``: the (A + h^2 C) and h S terms of K_h on
 the cos/sin pair of all three rows), then ``node_update`` adds the lumped per-node terms and loads and applies
 the implicit-midpoint kick and the drift (``operators``): v' = Av v + dt/m Af R, u_{n+3/2} = u_{n+1/2} + dt v', with

@@ -101,30 +101,28 @@ def test_step_anatomy_pairs_and_ahead_kernels_are_the_step(H, damping):
         assert np.isfinite(o).all() and np.abs(o - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
 
 
-def test_hilbert_order_walks_the_curve_and_feeds_the_node_tables(monkeypatch):
-    """step_anatomy.hilbert_order: on a 4 x 4 grid the curve's unit steps from a corner; ``use_order`` points the
-    node tables at it (a permutation, windows sorted by block count) and "rcm" gives the product's order back."""
+def test_use_order_sets_the_node_tables_curve_and_window(monkeypatch):
+    """step_anatomy.use_order: "hilbert8" / "rcm64" set the node tables' curve and window (a permutation, windows
+    sorted by block count), a bad name is refused."""
     import numpy as np
     import step_anatomy
 
     from flexwheel.kernels import make_integrator, operators
     from flexwheel.kernels import verify as V
 
-    g = np.array([[x, y] for x in range(4) for y in range(4)], float)
-    o = step_anatomy.hilbert_order(g, bits=2)
-    assert sorted(o) == list(range(16)) and np.all(np.abs(np.diff(g[o], axis=0)).sum(axis=1) == 1)
-    assert g[o[0]].tolist() == [0, 0] and g[o[-1]].tolist() == [3, 0]
-    monkeypatch.setattr(operators, "node_order", operators.node_order)
+    monkeypatch.setattr(operators, "NODE_CURVE", operators.NODE_CURVE)
+    monkeypatch.setattr(operators, "NODE_WINDOW", operators.NODE_WINDOW)
     model = V.verification_model(0.08, 2)
-    step_anatomy.use_order(model, "hilbert8")
-    nodes = make_integrator(model, 100.0, 1, backend="warp")._b.nodes
-    assert sorted(nodes.order) == list(range(model.mesh.nodes.shape[0]))
-    blocks = np.diff(nodes.bptr)
-    assert all(np.all(np.diff(w) <= 0) for w in np.split(blocks, np.arange(8, len(blocks), 8)))
-    step_anatomy.use_order(model, "rcm")
-    assert operators.node_order is step_anatomy.PRODUCT_ORDER
+    for name, curve, w in (("hilbert8", "hilbert", 8), ("rcm64", "rcm", 64), ("hilbert", "hilbert", 1)):
+        step_anatomy.use_order(name)
+        assert (operators.NODE_CURVE, operators.NODE_WINDOW) == (curve, w)
+        it = make_integrator(model, 100.0, 1, backend="warp")
+        nodes = it._b.nodes
+        assert np.array_equal(nodes.order, operators.node_order(it._tab, w, curve))
+        blocks = np.diff(nodes.bptr)
+        assert all(np.all(np.diff(x) <= 0) for x in np.split(blocks, np.arange(w, len(blocks), w)))
     with pytest.raises(ValueError, match="order"):
-        step_anatomy.use_order(model, "morton")
+        step_anatomy.use_order("morton")
 
 
 def test_tiles_map_every_block_to_its_patch_halo():
@@ -169,9 +167,10 @@ def tiled_steps(monkeypatch, damping, variants, module=None):
     from flexwheel.kernels.warp_backend import step_kernel
 
     module = module or warp_tiled
-    monkeypatch.setattr(operators, "node_order", operators.node_order)
+    monkeypatch.setattr(operators, "NODE_CURVE", operators.NODE_CURVE)
+    monkeypatch.setattr(operators, "NODE_WINDOW", operators.NODE_WINDOW)
     model = V.verification_model(0.08, 2)
-    step_anatomy.use_order(model, "hilbert")
+    step_anatomy.use_order("hilbert")
     it = make_integrator(model, V.omega_of(model, 300.0), 3, backend="warp", damping=damping)
     rng = np.random.default_rng(3)
     it.set_state(rng.standard_normal((4, 2, model.n)) * 1e-6, rng.standard_normal((4, 2, model.n)) * 1e-3)

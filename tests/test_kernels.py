@@ -219,29 +219,47 @@ def test_node_tables_move_states_between_orders(vmodel, omega):
     assert np.array_equal(nt.outside(Y), X) and np.array_equal(nt.outside(Y.ravel()), X)
 
 
-def test_node_order_windows_sort_by_block_count(vmodel, omega):
-    """node_order: reverse Cuthill-McKee (window 1), then within each window the nodes with more blocks first,
-    RCM order kept among equals; every node once."""
+@pytest.mark.parametrize("curve", ["hilbert", "rcm"])
+def test_node_order_windows_sort_by_block_count(vmodel, omega, curve):
+    """node_order: the curve alone at window 1 (the Hilbert curve through the nodes' (r, z), or reverse
+    Cuthill-McKee of the node graph), then within each window the nodes with more blocks first, the curve's
+    order kept among equals; every node once."""
     from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-    from flexwheel.kernels.operators import node_blocks, node_order
+    from flexwheel.kernels.operators import hilbert_curve, node_blocks, node_order
 
     tab = make_integrator(vmodel, omega, H)._tab
-    rcm = node_order(tab, window=1)
+    base = node_order(tab, window=1, curve=curve)
     G = sp.csr_array((np.ones(len(tab.indices)), (np.repeat(np.arange(3 * tab.n_nodes), np.diff(tab.indptr)) // 3,
                                                    tab.indices // 3)), shape=(tab.n_nodes,) * 2)
-    assert np.array_equal(rcm, reverse_cuthill_mckee(G.tocsr(), symmetric_mode=True))
+    ref = hilbert_curve(vmodel.mesh.nodes[:, :2]) if curve == "hilbert" else reverse_cuthill_mckee(
+        G.tocsr(), symmetric_mode=True)
+    assert np.array_equal(base, ref)
     w = 8
-    order = node_order(tab, window=w)
+    order = node_order(tab, window=w, curve=curve)
     assert sorted(order) == list(range(tab.n_nodes))
     count = np.diff(node_blocks(tab, order)[0])
-    pos = {n: p for p, n in enumerate(rcm)}
+    pos = {n: p for p, n in enumerate(base)}
     for s in range(0, tab.n_nodes, w):
         win = order[s:s + w]
-        assert set(win) == set(rcm[s:s + w])
+        assert set(win) == set(base[s:s + w])
         assert np.all(np.diff(count[s:s + w]) <= 0)
         same = np.diff(count[s:s + w]) == 0
         assert np.all(np.diff([pos[n] for n in win])[same] > 0)
+    with pytest.raises(KernelError, match="curve"):
+        node_order(tab, curve="morton")
+
+
+def test_hilbert_curve_walks_unit_steps():
+    """hilbert_curve on a 4 x 4 grid: every node once, unit steps from one corner to the next; on the default
+    mesh's kind of points (any scale, shifted) the same curve as on the grid."""
+    from flexwheel.kernels.operators import hilbert_curve
+
+    g = np.array([[x, y] for x in range(4) for y in range(4)], float)
+    o = hilbert_curve(g, bits=2)
+    assert sorted(o) == list(range(16)) and np.all(np.abs(np.diff(g[o], axis=0)).sum(axis=1) == 1)
+    assert g[o[0]].tolist() == [0, 0] and g[o[-1]].tolist() == [3, 0]
+    assert np.array_equal(hilbert_curve(0.01 * g + [0.4, -0.2], bits=2), o)
 
 
 def test_bytes_per_step_are_the_arrays_the_step_streams(vmodel, omega):
@@ -439,7 +457,7 @@ def test_step_anatomy_variants_compute_the_step(vmodel):
 
 def test_kernel_resources_counts_ptx_and_warp_balance(vmodel, tmp_path):
     """benchmarks/kernel_resources.py: the PTX counts of a hand-written entry; the warp balance is 1 for warps of
-    one thread, at least 1 otherwise, and the product's windows balance warps no worse than plain RCM."""
+    one thread, at least 1 otherwise, and the product's windows balance warps no worse than its curve alone."""
     import sys
     from pathlib import Path
 
@@ -455,8 +473,8 @@ def test_kernel_resources_counts_ptx_and_warp_balance(vmodel, tmp_path):
                    "\t@%p1 bra \t$L__BB0_1;\n\tst.global.f64 \t[%rd3], %fd2;\n\tret;\n}\n")
     assert kr.ptx_counts(ptx, "step_kernel") == dict(all=8, global_loads=1, f64=1, integer=2)
     assert kr.warp_balance(vmodel, H, 1, warp=1)[0] == 1.0
-    rcm, windows = kr.warp_balance(vmodel, H, 1)[0], kr.warp_balance(vmodel, H, 64)[0]
-    assert 1.0 <= windows <= rcm
+    curve, windows = kr.warp_balance(vmodel, H, 1)[0], kr.warp_balance(vmodel, H, 16)[0]
+    assert 1.0 <= windows <= curve
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
