@@ -102,7 +102,7 @@ def chunk_kernel(j: int, nh: int, total: int, chunk: int, tb: int, bptr: I, bcol
                  forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int,
                  nq: int, flag: I):
     """The product's step with each thread block walking one contiguous chunk of (node, harmonic) pairs, tb at a
-    time: a block's next nodes are the RCM neighbours of its last, whose state is still in the SM's L1."""
+    time: a block's next nodes are the curve neighbours of its last, whose state is still in the SM's L1."""
     t = wp.tid()
     blk = t / tb
     f = blk * chunk + t - blk * tb
