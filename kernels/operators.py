@@ -78,6 +78,10 @@ class KernelInputs:
     @classmethod
     def load(cls, path) -> "KernelInputs":
         d = np.load(path)
+        missing = sorted({"node_mass", "rz", "c0", "axis_nodes", "loads"} - set(d.files))
+        if missing:
+            raise KernelError(f"kernel inputs {path}: no {', '.join(missing)} in the file (saved by another version? "
+                              "save the model's KernelInputs again)")
         n = 3 * len(d["node_mass"])
         mats = {k: sp.csr_array((d[f"{k}_data"], d[f"{k}_indices"], d[f"{k}_indptr"]), shape=(n, n)) for k in "ACS"}
         free = {int(k[5:]): d[k] for k in d.files if k.startswith("free_")}

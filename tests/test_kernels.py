@@ -204,6 +204,34 @@ def test_node_blocks_hold_the_csr(vmodel, omega):
         node_blocks(replace(tab, c=bad))
 
 
+def test_kernel_inputs_save_and_load_round_trip(vmodel, omega, tmp_path):
+    """KernelInputs.save / load: every field back as saved, and an integrator made from the loaded inputs steps
+    as one made from the model (same node order: the (r, z) came back); a file without them is refused by name."""
+    from flexwheel.kernels import KernelInputs, kernel_inputs
+
+    inp = kernel_inputs(vmodel, range(H + 1))
+    inp.save(tmp_path / "inp.npz")
+    back = KernelInputs.load(tmp_path / "inp.npz")
+    for name in ("node_mass", "rz", "c0", "axis_nodes", "loads"):
+        assert np.array_equal(getattr(back, name), getattr(inp, name)), name
+    for name in "ACS":
+        assert abs(getattr(back, name) - getattr(inp, name)).max() == 0.0
+    assert sorted(back.free) == sorted(inp.free) and all(np.array_equal(back.free[h], inp.free[h]) for h in inp.free)
+    U, V_ = _random_state(vmodel, H, seed=6)
+    out = []
+    for src in (vmodel, back):
+        it = make_integrator(src, omega, H, backend="warp" if _have("warp") else "numpy")
+        it.set_state(U, V_, t=0.0)
+        it.step(5, np.full((5, 2, 2), 1e5))
+        out.append(np.concatenate([x.ravel() for x in it.state()]))
+    assert np.array_equal(out[0], out[1])
+    d = dict(np.load(tmp_path / "inp.npz"))
+    d["radius"] = d.pop("rz")[:, 0]
+    np.savez(tmp_path / "old.npz", **d)
+    with pytest.raises(KernelError, match="no rz"):
+        KernelInputs.load(tmp_path / "old.npz")
+
+
 def test_node_tables_move_states_between_orders(vmodel, omega):
     """NodeTables.inside / outside: model node i's (dof, harmonic, cos/sin) values sit at internal node rank[i] as
     (dof, cos/sin, harmonic); outside undoes inside, flat or not."""
