@@ -237,10 +237,8 @@ class NodeTables:
     bcol: np.ndarray  # (n_blocks,) int32
     bval: np.ndarray  # (n_blocks, 12)
     mass: np.ndarray  # (N,)
-    cls: np.ndarray  # (N, nh) int32
-    Av: np.ndarray  # (ncls, 20, nh)
-    Af: np.ndarray  # (ncls, 20, nh)
-    D6: np.ndarray  # (1, 20, nh)
+    cls: np.ndarray  # (N, nh) int32: CODES x class index + constraint code (``kick_index``)
+    Af: np.ndarray  # (ncls, 20, nh): the kick's force table (Av = 2 Af - Tb Tb+, ``kick_matrices``)
     load_index: np.ndarray  # (N,) int32
     load_table: np.ndarray  # (max(nl, 1), 3, nq): unit-load table of each loaded node, nq = 2 n_contacts
     fc0: np.ndarray  # (3N,)
@@ -255,9 +253,8 @@ class NodeTables:
         def hm(M):  # (ncls, nh, 6, 6) -> (ncls, 20, nh)
             return np.ascontiguousarray(split6(M).transpose(0, 2, 1))
 
-        return cls(o, bptr, bcol, bval, tab.mass[o], np.ascontiguousarray(tab.cls[o], dtype=np.int32), hm(tab.Av),
-                   hm(tab.Af), hm(tab.D6[None]), np.ascontiguousarray(tab.load_index[o]), lt,
-                   tab.fc0.reshape(-1, 3)[o].ravel())
+        return cls(o, bptr, bcol, bval, tab.mass[o], kick_index(tab.cls[o], tab.codes), hm(tab.Af),
+                   np.ascontiguousarray(tab.load_index[o]), lt, tab.fc0.reshape(-1, 3)[o].ravel())
 
     def inside(self, X: np.ndarray) -> np.ndarray:
         """(3N, nh, 2) model order -> (3N, 2, nh) internal order."""
@@ -343,6 +340,18 @@ def kick_matrices(Tb: np.ndarray, W6: np.ndarray, dt: float):
     Ik = np.eye(Tb.shape[1])
     P = np.linalg.inv(Ik + 0.5 * dt * Wr)
     return Tb @ P @ (Ik - 0.5 * dt * Wr) @ Tplus, Tb @ P @ Tplus
+
+
+# The node kernels' update (Warp, Taichi) reads one int a (node, harmonic): CODES x its class (the row of Af) +
+# its constraint code (``local_basis``, below 32), from which it applies Tb Tb+ itself; so that v' = Av v + dt/m Af R
+# needs Af only: Av = Tb P (I - a) Tb+ = 2 Af - Tb Tb+ with P = (I + a)^-1 (``kick_matrices``).
+CODES = 32
+
+
+def kick_index(cls: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """(N, nh) int32 CODES x class + constraint code of every (node, harmonic), from its class and the classes'
+    codes."""
+    return np.ascontiguousarray(CODES * cls + np.asarray(codes)[cls], dtype=np.int32)
 
 
 def constraint_codes(inp: KernelInputs, harmonics) -> np.ndarray:

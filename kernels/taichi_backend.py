@@ -1,5 +1,6 @@
 """Taichi backend (arch cpu and cuda), float64: the same per-(node, harmonic) step as the Warp backend, on the
-same inputs (``operators.NodeTables``: node blocks, the same node order, split 6x6 tables, state (dof, cos/sin, h)).
+same inputs (``operators.NodeTables``: node blocks, the same node order, the split Af kick table, state
+(dof, cos/sin, h)).
 
 One kernel launch runs UNROLL steps: its body is UNROLL top-level parallel loops over (node, harmonic)
 (unrolled with ti.static), which Taichi runs one after the other with a device-wide barrier between them,
@@ -26,7 +27,7 @@ import numpy as np
 import taichi as ti
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import NodeTables, StepTables
+from .operators import CODES, NodeTables, StepTables
 
 UNROLL = 4
 _ARCH = {"value": None}
@@ -82,12 +83,41 @@ def apply20(Mx: ti.template(), c, k, y):
 
 
 @ti.func
-def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.template(), uh_in: ti.template(), v_in: ti.template(), uh_out: ti.template(), v_out: ti.template(), mass: ti.template(), cls: ti.template(), Av: ti.template(), Af: ti.template(), D6: ti.template(), hval: ti.template(), load_index: ti.template(), load_table: ti.template(), forces: ti.template(), taus: ti.template(), fc0: ti.template(), omega, dt, beta, lagrangian, nq, flag: ti.template()):
+def displacement6(h, omega, lagrangian, u):
+    """D6 u per unit mass from h and Omega (as ``warp_backend.displacement6``, Eqs. 26 and 34)."""
+    w2 = omega * omega
+    e = ti.cast(0.0, f64)
+    if lagrangian == 0:
+        e = 1.0
+    d = -w2 * (1.0 + e * h * h)
+    dz = -w2 * (e * h * h)
+    g = e * (2.0 * h * w2)
+    return ti.Vector([d * u[0] - g * u[4], d * u[1] + g * u[3], dz * u[2], g * u[1] + d * u[3], -g * u[0] + d * u[4],
+                      dz * u[5]], dt=f64)
+
+
+@ti.func
+def project6(code, v):
+    """Tb Tb+ v from a constraint code (as ``warp_backend.project6``)."""
+    y = ti.Vector([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dt=f64)
+    if code == 8:
+        a = 0.5 * (v[0] - v[4])
+        b = 0.5 * (v[1] + v[3])
+        y = ti.Vector([a, b, 0.0, b, -a, 0.0], dt=f64)
+    else:
+        for q in ti.static(range(6)):
+            if (code >> (q % 3)) & 1 == 1 and (q < 3 or (code & 16) == 0):
+                y[q] = v[q]
+    return y
+
+
+@ti.func
+def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.template(), uh_in: ti.template(), v_in: ti.template(), uh_out: ti.template(), v_out: ti.template(), mass: ti.template(), cls: ti.template(), Af: ti.template(), hval: ti.template(), load_index: ti.template(), load_table: ti.template(), forces: ti.template(), taus: ti.template(), fc0: ti.template(), omega, dt, beta, lagrangian, nq, flag: ti.template()):
     h = hval[k]
     u6 = ti.Vector([uh_in[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
     v6 = ti.Vector([v_in[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
     m = mass[i]
-    r6 = -node_force(i, k, h, bptr, bcol, bval, uh_in) - m * apply20(D6, 0, k, u6)
+    r6 = -node_force(i, k, h, bptr, bcol, bval, uh_in) - m * displacement6(h, omega, lagrangian, u6)
     if beta > 0.0:
         r6 -= beta * node_force(i, k, h, bptr, bcol, bval, v_in)
     li = load_index[i]
@@ -111,8 +141,8 @@ def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.templa
         r6 += ti.Vector([fac_c * fr, fac_c * ft, fac_c * fz, fac_s * fr, fac_s * ft, fac_s * fz], dt=f64)
     if h == 0.0:
         r6 += ti.Vector([fc0[3 * i], fc0[3 * i + 1], fc0[3 * i + 2], 0.0, 0.0, 0.0], dt=f64)
-    c = cls[i, k]
-    vn = apply20(Av, c, k, v6) + (dt / m) * apply20(Af, c, k, r6)
+    c = cls[i, k]  # operators.kick_index: Av = 2 Af - Tb Tb+ (warp_backend.node_kick)
+    vn = apply20(Af, c // CODES, k, 2.0 * v6 + (dt / m) * r6) - project6(c % CODES, v6)
     un = u6 + dt * vn
     bad = 0
     for q in ti.static(range(6)):
@@ -126,7 +156,7 @@ def node_step(i, k, j, bptr: ti.template(), bcol: ti.template(), bval: ti.templa
 
 @ti.kernel
 def energy_kernel(n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2, uh: nd3, v: nd3, mass: nd1,
-                  D6: nd3, hval: nd1, fc0: nd1, dt: f64, parts: nd3):
+                  hval: nd1, fc0: nd1, omega: f64, dt: f64, lagrangian: ti.i32, parts: nd3):
     """(node i, harmonic k)'s terms of ``integrator.energy_sums`` at parts[i, k] (as ``warp_backend.energy_kernel``)."""
     for i, k in ti.ndrange(n_nodes, nh):
         h = hval[k]
@@ -135,8 +165,8 @@ def energy_kernel(n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2, 
         v6 = ti.Vector([v[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64)
         u6 = ti.Vector([uh[3 * i + (q % 3), q // 3, k] for q in ti.static(range(6))], dt=f64) - half * v6
         fv = node_force(i, k, h, bptr, bcol, bval, v)
-        ku = node_force(i, k, h, bptr, bcol, bval, uh) - half * fv + m * apply20(D6, 0, k, u6)
-        kv = fv + m * apply20(D6, 0, k, v6)
+        ku = node_force(i, k, h, bptr, bcol, bval, uh) - half * fv + m * displacement6(h, omega, lagrangian, u6)
+        kv = fv + m * displacement6(h, omega, lagrangian, v6)
         w = ti.cast(1.0, f64)
         work = ti.cast(0.0, f64)
         if h == 0.0:
@@ -151,16 +181,16 @@ def energy_kernel(n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2, 
 def _make_kernel(unroll: int):
     @ti.kernel
     def run(j0: ti.i32, n_nodes: ti.i32, nh: ti.i32, bptr: ni1, bcol: ni1, bval: nd2,
-            uh_a: nd3, v_a: nd3, uh_b: nd3, v_b: nd3, mass: nd1, cls: ni2, Av: nd3, Af: nd3, D6: nd3, hval: nd1,
+            uh_a: nd3, v_a: nd3, uh_b: nd3, v_b: nd3, mass: nd1, cls: ni2, Af: nd3, hval: nd1,
             load_index: ni1, load_table: nd3, forces: nd2, taus: nd1, fc0: nd1, omega: f64, dt: f64, beta: f64,
             lagrangian: ti.i32, nq: ti.i32, flag: ni1):
         for s in ti.static(range(unroll)):
             for i, k in ti.ndrange(n_nodes, nh):  # one top-level parallel loop per step
                 if ti.static(s % 2 == 0):
-                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Av, Af, D6,
+                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Af,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
                 else:
-                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Av, Af, D6,
+                    node_step(i, k, j0 + s, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Af,
                               hval, load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
     return run
@@ -197,8 +227,8 @@ class TaichiBackend:
 
         self.nodes = nt = NodeTables.of(tab)
         self.const = [arr(nt.bptr, ti.i32), arr(nt.bcol, ti.i32), arr(nt.bval)]
-        self.rest = [arr(nt.mass), arr(nt.cls, ti.i32), arr(nt.Av), arr(nt.Af), arr(nt.D6), arr(tab.harmonics),
-                     arr(nt.load_index, ti.i32), arr(nt.load_table)]
+        self.rest = [arr(nt.mass), arr(nt.cls, ti.i32), arr(nt.Af), arr(tab.harmonics), arr(nt.load_index, ti.i32),
+                     arr(nt.load_table)]
         self.fc0 = arr(nt.fc0)
         self.bufs = [[ti.ndarray(dtype=f64, shape=(n, 2, nh)) for _ in range(2)] for _ in range(2)]
         self.snap = [ti.ndarray(dtype=f64, shape=(n, 2, nh)) for _ in range(2)]
@@ -233,8 +263,8 @@ class TaichiBackend:
 
     def energy_sums(self):
         a = self.bufs[self.cur]
-        energy_kernel(self.tab.n_nodes, self.tab.nh, *self.const, a[0], a[1], self.rest[0], self.rest[4],
-                      self.rest[5], self.fc0, float(self.tab.dt), self.parts)
+        energy_kernel(self.tab.n_nodes, self.tab.nh, *self.const, a[0], a[1], self.rest[0], self.rest[3], self.fc0,
+                      float(self.tab.omega), float(self.tab.dt), int(self.tab.lagrangian), self.parts)
         return self.parts.to_numpy().reshape(-1, 4).sum(axis=0)
 
     def _args(self):

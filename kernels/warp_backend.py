@@ -24,7 +24,7 @@ import numpy as np
 import warp as wp
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import KernelError, NodeTables, StepTables
+from .operators import CODES, KernelError, NodeTables, StepTables
 
 wp.config.quiet = True
 wp.set_module_options({"enable_backward": False})
@@ -32,7 +32,6 @@ vec6d = wp.types.vector(length=6, dtype=wp.float64)
 F = wp.array(dtype=wp.float64)
 I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
-CODES = 32  # ``cls`` holds CODES x class index + constraint code (``operators.local_basis``: codes 0-31)
 GRAPHS = 8  # CUDA graphs kept, one per block length and starting buffer pair (a run uses two to four)
 
 
@@ -219,7 +218,7 @@ def node_kick(i: int, k: int, j: int, nh: int, f6: vec6d, u6: vec6d, v6: vec6d, 
     lumped per-node terms (``displacement6``), the contact loads of step j (Eq. 26 rotating, Eq. 34 fixed frame),
     Omega^2 c0 / 2; then v' = Av v + dt/m Af R as Af (2 v + dt/m R) - Tb Tb+ v (``project6``): with
     P = (I + a)^-1, Av = Tb P (I - a) Tb+ = 2 Af - Tb Tb+ (``operators.kick_matrices``), one table instead of two.
-    cls holds CODES x class + constraint code for each (node, harmonic)."""
+    cls holds CODES x class + constraint code for each (node, harmonic) (``operators.kick_index``)."""
     h = ld(hval, k)
     o = 6 * nh * i + k
     m = ld(mass, i)
@@ -350,7 +349,7 @@ class WarpBackend:
 
         self.const = dict(
             bptr=arr(nt.bptr, wp.int32), bcol=arr(nt.bcol, wp.int32), bval=arr(nt.bval), mass=arr(nt.mass),
-            cls=arr(CODES * nt.cls + np.asarray(tab.codes)[nt.cls], wp.int32), Af=arr(nt.Af), hval=arr(tab.harmonics),
+            cls=arr(nt.cls, wp.int32), Af=arr(nt.Af), hval=arr(tab.harmonics),
             load_index=arr(nt.load_index, wp.int32), load_table=arr(nt.load_table))
         self.fc0 = arr(nt.fc0)
         shape = 6 * N * nh  # (dof, cos/sin, harmonic), flat

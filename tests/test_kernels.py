@@ -334,28 +334,33 @@ def test_warp_cuda_step_kernel_runs_right_on_the_cpu(monkeypatch):
         assert err <= 1e-9, (key, err)
 
 
-@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+@pytest.mark.parametrize("backend", ["warp", "taichi"])
 @pytest.mark.parametrize("frame, damping", [("lagrangian", None), ("eulerian", (50.0, 1e-8)), ("eulerian", None)])
-def test_warp_kick_without_Av_and_D6_tables_is_the_reference_kick(vmodel, omega, frame, damping):
-    """Warp's update reads only Af (Av = 2 Af - Tb Tb+, D6 u from h and Omega): from a raw state that violates
-    the constraints (set_state would project it), so that ``project6`` must reproduce Av's projection for every
-    class (free, clamped, h = 0, the h = 1 axis tie), two loaded steps agree with the NumPy reference's tables."""
-    from flexwheel.kernels.warp_backend import CODES
+def test_kick_without_Av_and_D6_tables_is_the_reference_kick(vmodel, omega, frame, damping, backend):
+    """The node kernels' update (Warp, Taichi) reads only Af (Av = 2 Af - Tb Tb+, D6 u from h and Omega): from a
+    raw state that violates the constraints (set_state would project it), so that ``project6`` must reproduce Av's
+    projection for every class (free, clamped, h = 0, the h = 1 axis tie), two loaded steps agree with the NumPy
+    reference's tables."""
+    from flexwheel.kernels.operators import CODES
 
-    its = {b: make_integrator(vmodel, omega, H, frame=frame, backend=b, damping=damping) for b in ("numpy", "warp")}
-    codes = np.asarray(its["warp"]._tab.codes)[its["warp"]._b.nodes.cls]
+    if not _have(backend):
+        pytest.skip(f"{backend} not installed")
+    its = {b: make_integrator(vmodel, omega, H, frame=frame, backend=b, damping=damping) for b in ("numpy", backend)}
+    tab, nt = its[backend]._tab, its[backend]._b.nodes
+    assert np.array_equal(nt.cls // CODES, tab.cls[nt.order])  # operators.kick_index: class and code
+    codes = nt.cls % CODES
+    assert np.array_equal(codes, np.asarray(tab.codes)[tab.cls[nt.order]])
     assert {8, 16 | 7}.issubset(set(codes.ravel())) and (codes & 7 != 7).any()
-    assert np.all(its["warp"]._b.const["cls"].numpy() % CODES == codes.ravel())
     rng = np.random.default_rng(5)
     shape = (vmodel.n, H + 1, 2)
     uh, v = rng.standard_normal(shape) * 1e-6, rng.standard_normal(shape) * 1e-3
-    forces = rng.standard_normal((2, 2, its["warp"]._b.nq // 2)) * 1e5
+    forces = rng.standard_normal((2, 2, its[backend]._b.nq // 2)) * 1e5
     out = {}
     for name, it in its.items():
         it._b.set(uh, v)
         it._b.advance(forces.reshape(2, -1), np.array([1e-4, 3e-4]))
         out[name] = np.concatenate([x.ravel() for x in it._b.get()])
-    assert np.abs(out["warp"] - out["numpy"]).max() <= 1e-13 * np.abs(out["numpy"]).max()
+    assert np.abs(out[backend] - out["numpy"]).max() <= 1e-13 * np.abs(out["numpy"]).max()
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
