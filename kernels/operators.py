@@ -130,7 +130,7 @@ AXIAL = (2, 5)
 # in reverse Cuthill-McKee's stripes), then sorted by block count within windows of NODE_WINDOW, so that a warp's
 # threads walk equally many blocks. On the H100 (benchmarks/results/kernels_h100.md, seventh session) the step is
 # 8 % faster than in RCM order (windows of 64, the order before) at H = 8, 3 % at H = 16, the same at H = 32;
-# windows of 16 beat 1 (a pure curve) and 64.
+# windows of 16 took 3 % less time than the pure curve (window 1) at H = 8 (sixth session).
 NODE_WINDOW = 16
 NODE_CURVE = "hilbert"  # or "rcm" (reverse Cuthill-McKee of the node graph), for comparison
 
