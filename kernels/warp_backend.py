@@ -20,6 +20,8 @@ the per-block check reads one int. The energies are summed on the device too (``
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import warp as wp
 
@@ -328,8 +330,9 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, 
 
 class WarpBackend:
     # CUDA threads a block: None = the fastest of THREADS, timed on this card at the first graph (``_tune``); the
-    # best differs with the grid (H100, default wheelset: 32 at H = 8, 96 at H = 16, 128 at H = 32, 3-8 % apart;
-    # benchmarks/results/kernels_h100.md). At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
+    # best differs with the grid (H100, default wheelset, the step alone: 32 at H = 8, 96 at H = 16, 64-128 at
+    # H = 32, the others 1-10 % slower; benchmarks/results/kernels_h100.md). At 128 registers a thread (sm_90) an SM
+    # holds 16 warps in any of them.
     threads: int | None = None
     THREADS = (32, 64, 96, 128)
 
@@ -422,8 +425,6 @@ class WarpBackend:
     def _tune(self, steps: int = 32, reps: int = 5) -> int:
         """CUDA: the block size of THREADS whose graph of ``steps`` step launches replays fastest (best of reps), run
         on copies of the state and flag (the run's own are left as they are)."""
-        import time
-
         bufs = [[wp.clone(x) for x in pair] for pair in self.bufs]
         flag = wp.zeros_like(self.flag)
         dim = self.tab.n_nodes * self.tab.nh
