@@ -16,7 +16,7 @@ from .operators import StepTables, local_basis
 
 def reduced_pair(tab: StepTables, k: int):
     """(K_r, m_r): the reduced K_eff (sparse) and the diagonal reduced mass of harmonic index k."""
-    N, n = tab.n_nodes, 3 * tab.n_nodes
+    n = 3 * tab.n_nodes
     h = tab.harmonics[k]
     A, C, S = (sp.csr_array((v, tab.indices, tab.indptr), shape=(n, n)) for v in (tab.a, tab.c, tab.s))
     D = A + h * h * C
