@@ -128,12 +128,16 @@ _PRODUCT: dict = {}
 
 
 def use_warp_variant(variant: str, threads: int | None = None) -> None:
-    """Point backend 'warp' at the fused step kernel (the product's) or the two-kernel candidate (``warp_split``),
-    at ``threads`` CUDA threads a block (a subclass; None: the class's own). The product class is never modified."""
+    """Point backend 'warp' at the product ("product": schedule and block size tuned on the card, ``WarpBackend``),
+    one of its two schedules alone ("graph": a step a launch in CUDA graphs; "flow": a block of steps a launch), or
+    the two-kernel candidate ("split", ``warp_split``), at ``threads`` CUDA threads a block (None: tuned). Each is a
+    subclass; the product class is never modified."""
     import flexwheel.kernels.warp_backend as wb
 
-    product = _PRODUCT.setdefault("fused", wb.WarpBackend)
-    if variant == "split":
+    product = _PRODUCT.setdefault("product", wb.WarpBackend)
+    if variant in ("graph", "flow"):
+        base = type(f"{variant.title()}Backend", (product,), {"schedule": variant})
+    elif variant == "split":
         sys.path.insert(0, str(Path(__file__).parent))
         from warp_split import SplitBackend
 
@@ -160,7 +164,7 @@ def use_taichi_launch(launch: str) -> None:
 
 
 def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int | None = None,
-        warp_variant: str = "fused", taichi_launch: str = "graph") -> None:
+        warp_variant: str = "product", taichi_launch: str = "graph") -> None:
     model, dtc = load_model(mesh)
     if "warp" in backends:
         use_warp_variant(warp_variant, warp_threads)
@@ -173,7 +177,7 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
     lines = [f"# Explicit step speed, default wheelset ({model.mesh.n_nodes} nodes, {model.n} dofs), 300 km/h", "",
              f"machine: {platform.node()} {platform.processor() or platform.machine()}; device: {device_name(device)}",
              f"device-to-device copy bandwidth (wp.copy, read + write): {bw / 1e9:.0f} GB/s",
-             f"Warp step: {warp_variant} kernel, CUDA threads per block: {warp_threads or 'tuned (WarpBackend._tune)'}; "
+             f"Warp step: {warp_variant}, CUDA threads per block: {warp_threads or 'tuned (WarpBackend._tune)'}; "
              "Taichi block launch: "
              f"{taichi_launch}", "",
              "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | "
@@ -196,13 +200,14 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
                        frac_copy=sps * nb / bw, speedup=sps / ref, diff=diff)
             if be == "warp":
                 row["threads"] = it._b.block_dim
+                row["schedule"] = getattr(it._b, "schedule", None)
             rows.append(row)
             lines.append(f"| {H} | {be} | {dev} | {sps:,.0f} | {nb / 1e6:.1f} | {row['gbs']:.0f} | "
                          f"{100 * row['frac_copy']:.0f} % | {row['speedup']:,.0f} | {diff:.1e} |")
             print(lines[-1], flush=True)
-    tuned = [f"H = {r['H']}: {r['threads']}" for r in rows if "threads" in r]
+    tuned = [f"H = {r['H']}: {r['schedule']}, {r['threads']}" for r in rows if "threads" in r]
     if tuned:
-        lines += ["", "Warp CUDA threads per block used: " + ", ".join(tuned)]
+        lines += ["", "Warp CUDA schedule and threads per block used: " + ", ".join(tuned)]
     text = "\n".join(lines) + "\n"
     print(text)
     if out:
@@ -282,8 +287,10 @@ def main(argv=None) -> int:
     b.add_argument("--out")
     b.add_argument("--warp-threads", type=int, default=None,
                    help="CUDA threads per block of the Warp step kernel (default: tuned, WarpBackend._tune)")
-    b.add_argument("--warp-variant", default="fused", choices=["fused", "split"],
-                   help="fused: the product's kernel; split: the two-kernel candidate in benchmarks/warp_split.py")
+    b.add_argument("--warp-variant", default="product", choices=["product", "graph", "flow", "split"],
+                   help="product: schedule and block size tuned (WarpBackend._tune); graph: a step a launch in CUDA "
+                   "graphs; flow: a block of steps a launch (flow_kernel); split: the two-kernel candidate in "
+                   "benchmarks/warp_split.py")
     b.add_argument("--taichi-launch", default="graph", choices=["graph", "direct"],
                    help="graph: the product's (a block of steps as one ti.graph run); direct: a launch every UNROLL steps")
     c = sub.add_parser("axis-cut")

@@ -1,7 +1,7 @@
 """Where the Warp CUDA step's time goes: its parts timed alone, and register-capped copies of the whole step.
 
-    python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80] [--threads 128,256]
-        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9,14x9b] [--order hilbertW|rcmW]
+    python benchmarks/step_anatomy.py --mesh .bench/default.npz --H 32,8 [--caps 64,80,96s] [--threads 128,256]
+        [--chunks 1,2,5] [--widths w2,w1] [--lanes 2,4] [--tiles 14x9,14x9b] [--slices 8,16] [--order hilbertW|rcmW]
         [--steps-only]
 
 On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs), for the default wheelset:
@@ -11,8 +11,10 @@ On the card (CUDA graphs of 256 launches, ping-pong buffers, as the product runs
   stream plus the class, kick and load tables, no neighbour gather;
 - ``force``: the elastic force alone (``node_force`` over the node blocks, written to a buffer): the gather of
   every neighbour's state plus the block values;
-- ``step``: the product's fused step; ``step rNN``: the same kernel compiled with at most NN registers a thread
-  (``wp.kernel(cuda_max_registers=NN)``); ``step w2`` / ``step w1``: the force taking a node's blocks two / one
+- ``step``: the product's fused step (its graph schedule); ``step rNN``: the same kernel compiled with at most NN
+  registers a thread (``wp.kernel(cuda_max_registers=NN)``), ``step rNNs`` spilling to shared memory (CUDA 13+);
+  ``step sliceC``: the node blocks stored in slices of C nodes (SELL-C, ``sliced_blocks``), a value of the b-th
+  blocks of neighbouring nodes in one cache line; ``step w2`` / ``step w1``: the force taking a node's blocks two / one
   at a time (fewer registers, less in flight a thread); ``step w8``: eight, then four (more in flight, more
   registers); ``step pre`` / ``step w8pre``: four / eight at a time with the node's own state read before the
   force loop (its loads overlap the gather); ``step l2`` / ``step l2w2``: four / two at a time, each
@@ -276,6 +278,65 @@ WIDTHS = {"w2": (block_force, (2,), False), "w1": (block_force, (), False), "l2"
           "w8pre": (block_force, (8, 4), True)}
 
 
+def sliced_blocks(bptr, bcol, bval, C: int):
+    """The node blocks in slices of C consecutive nodes (SELL-C): a slice's rows are its nodes' b-th blocks, row r
+    holding C columns at scol[C r + l] and each of the 12 values q at sval[C (12 r + q) + l] (lane l = i mod C), so
+    that the threads of neighbouring nodes read one value of their b-th blocks from one cache line. nptr[2 i],
+    nptr[2 i + 1]: node i's first row (its slice's) and block count. Rows past a node's count are padding (the
+    node's own column, zeros), never read."""
+    N = len(bptr) - 1
+    n = np.diff(bptr).astype(np.int64)
+    S = -(-N // C)
+    L = np.zeros(S * C, np.int64)
+    L[:N] = n
+    sptr = np.concatenate([[0], np.cumsum(L.reshape(S, C).max(axis=1))])
+    rows = int(sptr[-1])
+    node = np.repeat(np.arange(N), n)
+    r = sptr[node // C] + np.arange(len(node)) - bptr[node]
+    lane = node % C
+    scol = np.minimum(np.arange(C)[None, :] + C * np.repeat(np.arange(S), np.diff(sptr))[:, None], N - 1)
+    scol[r, lane] = bcol
+    sval = np.zeros((rows, 12, C))
+    sval[r, :, lane] = bval
+    nptr = np.stack([sptr[np.arange(N) // C], n], axis=1)
+    return nptr.astype(np.int32).ravel(), scol.astype(np.int32).ravel(), sval.ravel()
+
+
+def sliced_force(C: int):
+    """``warp_backend.node_force`` on ``sliced_blocks`` tables (bptr = nptr, bcol = scol, bval = sval), four blocks
+    at a time as the product."""
+
+    @wp.func
+    def sliced_block(r: int, l: int, k: int, nh: int, h: wp.float64, h2: wp.float64, scol: I, sval: F, x: F):
+        q = wp.static(12 * C) * r + l
+        return block_values_apply(
+            h, h2, ld(sval, q), ld(sval, q + wp.static(C)), ld(sval, q + wp.static(2 * C)),
+            ld(sval, q + wp.static(3 * C)), ld(sval, q + wp.static(4 * C)), ld(sval, q + wp.static(5 * C)),
+            ld(sval, q + wp.static(6 * C)), ld(sval, q + wp.static(7 * C)), ld(sval, q + wp.static(8 * C)),
+            ld(sval, q + wp.static(9 * C)), ld(sval, q + wp.static(10 * C)), ld(sval, q + wp.static(11 * C)),
+            state6(x, 6 * nh * ldi(scol, wp.static(C) * r + l) + k, nh))
+
+    @wp.func
+    def node_force_sliced(i: int, k: int, nh: int, h: wp.float64, nptr: I, scol: I, sval: F, x: F):
+        h2 = h * h
+        f = vec6d()
+        l = i - wp.static(C) * (i / wp.static(C))
+        r = int(ldi(nptr, 2 * i))
+        e = r + ldi(nptr, 2 * i + 1)
+        while r + 3 < e:
+            f = f + (sliced_block(r, l, k, nh, h, h2, scol, sval, x) + sliced_block(r + 1, l, k, nh, h, h2, scol,
+                                                                                      sval, x)) + (
+                sliced_block(r + 2, l, k, nh, h, h2, scol, sval, x) + sliced_block(r + 3, l, k, nh, h, h2, scol,
+                                                                                     sval, x))
+            r = r + 4
+        while r < e:
+            f = f + sliced_block(r, l, k, nh, h, h2, scol, sval, x)
+            r = r + 1
+        return f
+
+    return node_force_sliced
+
+
 @wp.func_native("""
 #if defined(__CUDA_ARCH__)
 return __shfl_xor_sync(0xffffffffu, x, m);
@@ -444,9 +505,11 @@ def pairs_kernel(width: int, nregs: int = 0):
     return wp.kernel(kernel, module="unique")
 
 
-def capped(nregs: int):
-    """The product's step kernel compiled with at most nregs registers a thread."""
-    return wp.kernel(step_kernel.func, cuda_max_registers=nregs, module="unique")
+def capped(nregs: int, smem: bool = False):
+    """The product's step kernel compiled with at most nregs registers a thread (smem: spilling to shared memory,
+    CUDA 13+, instead of local memory)."""
+    return wp.kernel(step_kernel.func, cuda_max_registers=nregs, enable_cuda_smem_spilling=smem or None,
+                     module="unique")
 
 
 def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
@@ -471,7 +534,7 @@ def graph_time(launch, device, steps: int = STEPS, reps: int = 20) -> float:
 
 
 def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=STEPS, reps=20, widths=(),
-            parts_alone=True, lanes=(), tiled=(), pairs=()) -> tuple[list[dict], dict]:
+            parts_alone=True, lanes=(), tiled=(), pairs=(), slices=()) -> tuple[list[dict], dict]:
     if lanes and device == "cpu":
         raise ValueError("step_anatomy: the lanes variants need CUDA (warp shuffles; a CPU thread has no warp)")
     dt = 0.9 * min(dtc[h] for h in range(H + 1))
@@ -519,7 +582,7 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
         block, groups, prefetch = WIDTHS[w]
         parts[f"step {w}"] = stepper(with_force(force_loop(block, groups), prefetch))
     for r in caps:
-        parts[f"step r{r}"] = stepper(capped(r))
+        parts[f"step r{r}"] = stepper(capped(int(str(r).rstrip("s")), str(r).endswith("s")))
     sms = b.device.sm_count if b.device.is_cuda else 1
     for per_sm in chunks:
         def make_chunked(tb, per_sm=per_sm):
@@ -552,6 +615,16 @@ def anatomy(model, dtc, H: int, caps, threads, chunks=(), device="cuda", steps=S
                 wp.launch(kernel, dim=n, block_dim=tb, inputs=b._step_inputs(j, bufs[p], bufs[1 - p]))
             return launch
         parts[f"pairs w{width}{f'r{nregs}' if nregs else ''}"] = make_pairs
+    for C in slices:
+        def make_sliced(tb, kernel=with_force(sliced_force(C)), C=C):
+            tables = [wp.array(x, dtype=wp.int32 if x.dtype == np.int32 else wp.float64, device=b.device)
+                      for x in sliced_blocks(nt.bptr, nt.bcol, nt.bval, C)]
+
+            def launch(j, p):
+                inputs = b._step_inputs(j, bufs[p], bufs[1 - p])
+                wp.launch(kernel, dim=dim, block_dim=tb, inputs=[*inputs[:2], *tables, *inputs[5:]])
+            return launch
+        parts[f"step slice{C}"] = make_sliced
     for L in lanes:
         def make_lanes(tb, kernel=lanes_kernel(L), L=L):
             def launch(j, p):
@@ -597,7 +670,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mesh", default=".bench/default.npz")
     p.add_argument("--H", default="8,16,32")
-    p.add_argument("--caps", default="64,72,80", help="register caps of the step copies ('' for none)")
+    p.add_argument("--caps", default="64,72,80",
+                   help="register caps of the step copies, NNs to spill to shared memory ('' for none)")
     p.add_argument("--threads", default="128", help="CUDA threads a block, comma-separated")
     p.add_argument("--chunks", default="", help="chunked step: thread blocks an SM, comma-separated (e.g. 1,5)")
     p.add_argument("--steps-only", action="store_true", help="leave out stream, update and force")
@@ -610,6 +684,8 @@ def main(argv=None) -> int:
     p.add_argument("--tiles", default="", help="steps with the neighbours' state staged in shared memory, patches "
                    "of P nodes x chunks of kc harmonics, comma-separated PxKC, PxKCb to stage the block values too "
                    "(e.g. 14x9,14x9b; benchmarks/warp_tiled.py)")
+    p.add_argument("--slices", default="", help="steps on the node blocks in slices of C nodes (SELL-C, "
+                   "sliced_blocks), comma-separated C (e.g. 8,16,32)")
     p.add_argument("--device", default="cuda", choices=["cuda", "cpu"],
                    help="cpu: only checks that every kernel runs (no graphs there; its times mean nothing)")
     p.add_argument("--order", default=f"{operators.NODE_CURVE}{operators.NODE_WINDOW}",
@@ -640,7 +716,9 @@ def main(argv=None) -> int:
         return 2
     model, dtc = load_model(a.mesh)
     use_order(a.order)
-    caps = [int(x) for x in a.caps.split(",") if x]
+    caps = [x for x in a.caps.split(",") if x]
+    if not all(re.fullmatch(r"[1-9][0-9]*s?", x) for x in caps):
+        p.error(f"--caps: expected register counts, each optionally with s (spill to shared memory), got {a.caps!r}")
     threads = [int(x) for x in a.threads.split(",")]
     chunks = [int(x) for x in a.chunks.split(",") if x]
     widths = [x for x in a.widths.split(",") if x]
@@ -657,7 +735,7 @@ def main(argv=None) -> int:
     rows, sizes = [], {}
     for H in (int(x) for x in a.H.split(",")):
         r, s = anatomy(model, dtc, H, caps, threads, chunks, a.device, a.steps, a.reps, widths, not a.steps_only,
-                       lanes, tiled, pairs)
+                       lanes, tiled, pairs, [int(x) for x in a.slices.split(",") if x])
         sizes[H] = s
         for row in r:
             part = row["part"].split()[0]

@@ -101,6 +101,8 @@ def kick_kernel(j: int, nh: int, R: F, uh_in: F, v_in: F, uh_out: F, v_out: F, m
 class SplitBackend(WarpBackend):
     """WarpBackend with the step as force_kernel + kick_kernel (every device; the CPU launches them per step)."""
 
+    schedule = "graph"  # a step a launch (_launch), replayed in CUDA graphs
+
     def __init__(self, tab, device):
         super().__init__(tab, device)
         self.rval = wp.array(row_values(self.nodes.bval).ravel(), dtype=wp.float64, device=self.device)

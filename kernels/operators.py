@@ -210,6 +210,30 @@ def node_blocks(tab: "StepTables", order=None):
     return bptr, (keys % N).astype(np.int32), bval
 
 
+def flow_schedule(bptr: np.ndarray, bcol: np.ndarray, nh: int, groups: int):
+    """(ranges, dptr, deps) of a step split among ``groups`` thread blocks that synchronise only with their
+    neighbours (``warp_backend.flow_kernel``): block g owns the (node, harmonic) items t = nh i + k in
+    [ranges[g], ranges[g + 1]) (as even as the item count allows) and depends on deps[dptr[g]:dptr[g + 1]], the other
+    blocks owning an item of a node that one of its nodes' blocks couples to (bptr, bcol: ``node_blocks``). The
+    node graph is symmetric, so the blocks g reads from are the blocks that read from g."""
+    N = len(bptr) - 1
+    total = N * nh
+    G = max(1, min(int(groups), total))
+    ranges = (np.arange(G + 1, dtype=np.int64) * total) // G
+    first = np.searchsorted(ranges, np.arange(N) * nh, side="right") - 1  # block of a node's first and last item
+    last = np.searchsorted(ranges, np.arange(1, N + 1) * nh - 1, side="right") - 1
+    lo_node, hi_node = ranges[:-1] // nh, (ranges[1:] - 1) // nh
+    deps = []
+    for g in range(G):
+        cols = bcol[bptr[lo_node[g]]:bptr[hi_node[g] + 1]]
+        f, e = first[cols], last[cols]
+        span = np.unique(np.concatenate([np.arange(a, b + 1) for a, b in set(zip(f.tolist(), e.tolist()))]))
+        deps.append(span[span != g])
+    dptr = np.concatenate([[0], np.cumsum([len(d) for d in deps])])
+    return (ranges.astype(np.int32), dptr.astype(np.int32),
+            np.concatenate(deps).astype(np.int32) if deps else np.zeros(0, np.int32))
+
+
 def split6(Mx: np.ndarray) -> np.ndarray:
     """(..., 6, 6) node tables -> (..., 20): the PAIR x PAIR block (16, row-major) then the AXIAL x AXIAL block.
 

@@ -12,10 +12,13 @@ The per-node 6x6 tables are stored as their (r, theta) 4x4 and z 2x2 parts (``op
 Threads of one node are consecutive harmonics (a 1-D launch, i = t / nh), so their block loads are one
 broadcast each; the state is stored (dof, cos/sin, harmonic) and the tables harmonic fastest, so the threads of
 a node read consecutive addresses.
-The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs, so one launch is one step. On CUDA the steps
-of a block are captured into a graph (wp.ScopedCapture) once per block length and starting buffer pair (full
-blocks, a run's shorter output segments) and replayed; on the CPU one launch of a serial kernel runs the whole
-block (Warp runs CPU kernel threads serially anyway). Every thread flags a non-finite or overflowing value, so
+The state (u_{n+1/2}, v_n) ping-pongs between two buffer pairs. On CUDA a block of steps runs one of two ways,
+whichever is the faster on the card (``WarpBackend._tune``): "graph", one launch a step, the launches captured
+into a graph (wp.ScopedCapture) once per block length and starting buffer pair and replayed; or "flow", the whole
+block in one launch of ``flow_kernel``, every thread block resident, each waiting only for the thread blocks whose
+nodes its nodes couple to (``operators.flow_schedule``), so that there is neither a gap between launches nor the
+tail of a wave. On the CPU one launch of a serial kernel runs the whole block (Warp runs CPU kernel threads
+serially anyway). Every thread flags a non-finite or overflowing value, so
 the per-block check reads one int. The energies are summed on the device too (``energy_kernel``).
 """
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 import warp as wp
 
 from .integrator import BLOCK, LIMIT, padded_block
-from .operators import CODES, KernelError, NodeTables, StepTables
+from .operators import CODES, KernelError, NodeTables, StepTables, flow_schedule
 
 wp.config.quiet = True
 wp.set_module_options({"enable_backward": False})
@@ -59,6 +62,13 @@ return x.data[o];
 #endif
 """)
 def ldi(x: I, o: int) -> int: ...
+
+
+@wp.func_native("return x.data[o];")
+def ldx(x: F, o: int) -> wp.float64:
+    """A state read: a plain load (cached in L1), not the read-only path, since ``flow_kernel`` writes the state
+    buffers while other thread blocks read them."""
+    ...
 
 
 @wp.func_native("x.data[o] = y;")
@@ -96,7 +106,8 @@ def block_apply(b: int, h: wp.float64, h2: wp.float64, bval: F, x: vec6d):
 def state6(x: F, o: int, nh: int):
     """[r cos, r sin, theta cos, theta sin, z cos, z sin] at flat offset o = 6 nh i + k of the state (the order
     ``block_apply`` takes; ``node6`` is the node update's)."""
-    return vec6d(ld(x, o), ld(x, o + nh), ld(x, o + 2 * nh), ld(x, o + 3 * nh), ld(x, o + 4 * nh), ld(x, o + 5 * nh))
+    return vec6d(ldx(x, o), ldx(x, o + nh), ldx(x, o + 2 * nh), ldx(x, o + 3 * nh), ldx(x, o + 4 * nh),
+                 ldx(x, o + 5 * nh))
 
 
 @wp.func
@@ -133,7 +144,8 @@ def node_force(i: int, k: int, nh: int, h: wp.float64, bptr: I, bcol: I, bval: F
 @wp.func
 def node6(x: F, o: int, nh: int):
     """Node 6-vector [r~, theta~, z~, r-, theta-, z-] at flat offset o = 6 nh i + k of the (dof, cos/sin, h) state."""
-    return vec6d(ld(x, o), ld(x, o + 2 * nh), ld(x, o + 4 * nh), ld(x, o + nh), ld(x, o + 3 * nh), ld(x, o + 5 * nh))
+    return vec6d(ldx(x, o), ldx(x, o + 2 * nh), ldx(x, o + 4 * nh), ldx(x, o + nh), ldx(x, o + 3 * nh),
+                 ldx(x, o + 5 * nh))
 
 
 @wp.func
@@ -283,6 +295,81 @@ def step_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, u
               load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
 
 
+# The thread blocks of ``flow_kernel`` wait for their neighbours (CUDA; a CPU launch never calls these).
+SPINS = wp.constant(1 << 22)  # polls of one neighbour's counter before a block gives up (flag bit 2: ``FlowTimeout``)
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+const volatile int* p = progress.data + g;
+const volatile int* stop = flag.data;
+int n = 0;
+while (*p < s) {
+    if (++n > limit || (*stop & 2)) { atomicOr(flag.data, 2); break; }
+}
+__threadfence();
+#endif
+""")
+def wait_for(progress: I, g: int, s: int, limit: int, flag: I): ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+__syncthreads();
+#endif
+""")
+def sync_block(): ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+__syncthreads();
+if (threadIdx.x == 0) {
+    __threadfence();
+    *((volatile int*)progress.data + g) = s;
+}
+#else
+progress.data[g] = s;
+#endif
+""")
+def publish(progress: I, g: int, s: int): ...
+
+
+@wp.kernel(grid_stride=False)
+def flow_kernel(nsteps: int, tb: int, nh: int, ranges: I, dptr: I, deps: I, progress: I, bptr: I, bcol: I, bval: F,
+                uh_a: F, v_a: F, uh_b: F, v_b: F, mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F,
+                forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int,
+                nq: int, flag: I):
+    """CUDA: a whole block of steps in one launch, every thread block resident (``WarpBackend.flow_blocks``).
+    Thread block g advances its items (``operators.flow_schedule``) one step once each block it depends on has
+    finished the step before (progress[d] >= s), then publishes progress[g] = s + 1: no barrier over the grid, and
+    a block may write the state its neighbours read at step s - 1 only once they are done with it."""
+    t = wp.tid()
+    g = t / tb
+    lane = t - tb * g
+    lo = ldi(ranges, g)
+    hi = ldi(ranges, g + 1)
+    d0 = ldi(dptr, g)
+    d1 = ldi(dptr, g + 1)
+    for s in range(nsteps):
+        q = d0 + lane
+        while q < d1:
+            wait_for(progress, ldi(deps, q), s, SPINS, flag)
+            q = q + tb
+        sync_block()
+        f = lo + lane
+        while f < hi:
+            i = f / nh
+            if s % 2 == 0:
+                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Af, hval,
+                          load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
+            else:
+                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Af, hval,
+                          load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
+            f = f + tb
+        publish(progress, g, s + 1)
+
+
 @wp.kernel
 def energy_kernel(nh: int, bptr: I, bcol: I, bval: F, uh: F, v: F, mass: F, hval: F, fc0: F,
                   omega: wp.float64, dt: wp.float64, lagrangian: int, parts: F):
@@ -329,12 +416,16 @@ def block_kernel(nsteps: int, n_nodes: int, nh: int, bptr: I, bcol: I, bval: F, 
 
 
 class WarpBackend:
-    # CUDA threads a block: None = the fastest of THREADS, timed on this card at the first graph (``_tune``); the
-    # best differs with the grid (H100, default wheelset, the step alone: 32 at H = 8, 96 at H = 16, 64-128 at
-    # H = 32, the others 1-10 % slower; benchmarks/results/kernels_h100.md). At 128 registers a thread (sm_90) an SM
-    # holds 16 warps in any of them.
+    # CUDA: how a block of steps runs, (schedule, threads a block): "graph", one launch a step replayed as a CUDA
+    # graph, or "flow", the whole block in one launch of ``flow_kernel``. None = the fastest of CANDIDATES, timed on
+    # this card at the first block (``_tune``). On the H100 (default wheelset, benchmarks/results/kernels_h100.md,
+    # eighth session) graphs are the faster at H = 8 (the grid fills 0.77 of the card, and a flow block's
+    # synchronisation is not hidden), flow at H = 16 and 32 (6-9 %: no launch gaps, no tail of a wave); the best
+    # block size differs with H by 1-10 %. At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
+    schedule: str | None = None
     threads: int | None = None
-    THREADS = (32, 64, 96, 128)
+    CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 128), ("flow", 256),
+                  ("flow", 512))
 
     def __init__(self, tab: StepTables, device: str):
         wp.init()
@@ -364,6 +455,7 @@ class WarpBackend:
         self.parts = wp.zeros(4 * N * nh, dtype=wp.float64, device=d)
         self.cur = 0
         self.graphs = {}  # CUDA: (steps, buffer pair at the start) -> the captured launches
+        self.flows = {}  # CUDA: threads a block -> flow_kernel's (ranges, dptr, deps, progress) (``_flow_launch``)
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
     # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order (``NodeTables``)
@@ -386,7 +478,15 @@ class WarpBackend:
         self.flag.zero_()
 
     def ok(self) -> bool:
-        return int(self.flag.numpy()[0]) == 0
+        f = int(self.flag.numpy()[0])
+        if f & 2:
+            self._timeout()
+        return f == 0
+
+    def _timeout(self):
+        raise KernelError(f"Warp flow kernel: a thread block waited {int(SPINS)} polls for a neighbour, so this card "
+                          "did not hold all of its thread blocks at once (shared with other work?); set "
+                          "WarpBackend.schedule = 'graph'")
 
     def energy_sums(self):
         uh, v = self.bufs[self.cur]
@@ -415,39 +515,80 @@ class WarpBackend:
         if self.device.is_cpu:
             self._advance_cpu(m)
         else:
+            self._advance_cuda(m)
+
+    def _advance_cuda(self, m):
+        """CUDA: the m steps as the tuned or set schedule runs them (tuned before the first block)."""
+        if self.schedule is None or self.threads is None:
+            self.schedule, self.threads = self._tune([c for c in self.CANDIDATES if self.schedule in (None, c[0])
+                                                      and self.threads in (None, c[1])] or [("graph", self.threads)])
+        if self.schedule == "flow":
+            self._flow_launch(m, self.threads, self.bufs[self.cur], self.bufs[1 - self.cur], self.flag)
+            self.cur = self.cur if m % 2 == 0 else 1 - self.cur
+        else:
             self._advance_graph(m)
 
     @property
     def block_dim(self) -> int:
-        """CUDA threads a block of the launches: the tuned or set ``threads``, else the largest candidate."""
-        return self.threads or self.THREADS[-1]
+        """CUDA threads a block of the launches: the tuned or set ``threads``, else 128."""
+        return self.threads or 128
 
-    def _tune(self, steps: int = 32, reps: int = 5) -> int:
-        """CUDA: the block size of THREADS whose graph of ``steps`` step launches replays fastest (best of reps), run
-        on copies of the state and flag (the run's own are left as they are)."""
+    def flow_blocks(self, tb: int) -> int:
+        """Thread blocks of ``flow_kernel`` at tb threads the card holds at once: its compiled registers a thread
+        (allocated 8 at a time) against an SM's 64 K registers, 64 warps and 32 blocks (sm_80 - sm_90)."""
+        regs = -(-wp.get_cuda_kernel_properties(flow_kernel, self.device, block_dim=tb)["register_count"] // 8) * 8
+        warps = -(-tb // 32)
+        return min(32, 65536 // (regs * 32 * warps), 64 // warps) * self.device.sm_count
+
+    def _flow_launch(self, m: int, tb: int, src, dst, flag):
+        """CUDA: m steps from the buffer pair src (even steps src -> dst, odd dst -> src) as one launch of
+        ``flow_kernel`` over every thread block the card holds at tb threads (``flow_blocks``, ``flow_schedule``,
+        made at the first launch at tb)."""
+        if tb not in self.flows:
+            sched = flow_schedule(self.nodes.bptr, self.nodes.bcol, self.tab.nh, self.flow_blocks(tb))
+            self.flows[tb] = [wp.array(x, dtype=wp.int32, device=self.device) for x in sched] + [
+                wp.zeros(len(sched[0]) - 1, dtype=wp.int32, device=self.device)]
+        ranges, dptr, deps, progress = self.flows[tb]
+        progress.zero_()
+        c = self.const
+        wp.launch(flow_kernel, dim=progress.shape[0] * tb, block_dim=tb, device=self.device,
+                  inputs=[m, tb, self.tab.nh, ranges, dptr, deps, progress, c["bptr"], c["bcol"], c["bval"],
+                          src[0], src[1], dst[0], dst[1], c["mass"], c["cls"], c["Af"], c["hval"], c["load_index"],
+                          c["load_table"], self.forces, self.taus, self.fc0, *self.scalars, flag])
+
+    def _tune(self, candidates, steps: int = BLOCK, reps: int = 3) -> tuple[str, int]:
+        """CUDA: the (schedule, threads) of candidates (those of CANDIDATES that the set ``schedule`` or ``threads``
+        allow) that runs ``steps`` steps fastest (best of reps; a graph of step launches replayed, or one flow
+        launch), run on copies of the state and flag (the run's own are left as they are)."""
         bufs = [[wp.clone(x) for x in pair] for pair in self.bufs]
         flag = wp.zeros_like(self.flag)
         dim = self.tab.n_nodes * self.tab.nh
         best = {}
-        for tb in self.THREADS:
-            with wp.ScopedCapture(device=self.device) as cap:
-                for j in range(steps):
-                    wp.launch(step_kernel, dim=dim, device=self.device, block_dim=tb,
-                              inputs=[*self._step_inputs(j, bufs[j % 2], bufs[1 - j % 2])[:-1], flag])
+        for schedule, tb in candidates:
+            if schedule == "flow":
+                run = lambda tb=tb: self._flow_launch(steps, tb, bufs[0], bufs[1], flag)
+            else:
+                with wp.ScopedCapture(device=self.device) as cap:
+                    for j in range(steps):
+                        wp.launch(step_kernel, dim=dim, device=self.device, block_dim=tb,
+                                  inputs=[*self._step_inputs(j, bufs[j % 2], bufs[1 - j % 2])[:-1], flag])
+                run = lambda graph=cap.graph: wp.capture_launch(graph)
             times = []
-            for _ in range(reps + 1):  # the first replay warms up
+            for _ in range(reps + 1):  # the first run warms up
                 t0 = time.perf_counter()
-                wp.capture_launch(cap.graph)
+                run()
                 wp.synchronize_device(self.device)
                 times.append(time.perf_counter() - t0)
-            best[tb] = min(times[1:])
+            if int(flag.numpy()[0]) & 2:  # a flow block waited in vain: this card cannot run that candidate
+                flag.zero_()
+                continue
+            best[schedule, tb] = min(times[1:])
+        if not best:
+            self._timeout()
         return min(best, key=best.get)
 
     def _advance_graph(self, m):
-        """CUDA: the m steps as one graph launch, captured at the first block of m steps from this buffer pair (the
-        block size tuned before the first)."""
-        if self.threads is None:
-            self.threads = self._tune()
+        """CUDA: the m steps as one graph launch, captured at the first block of m steps from this buffer pair."""
         key = (m, self.cur)
         if key not in self.graphs:
             if len(self.graphs) >= GRAPHS:

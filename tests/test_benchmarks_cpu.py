@@ -101,6 +101,45 @@ def test_step_anatomy_pairs_and_ahead_kernels_are_the_step(H, damping):
         assert np.isfinite(o).all() and np.abs(o - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
 
 
+@pytest.mark.parametrize("C", [4, 16])
+def test_step_anatomy_sliced_blocks_hold_every_block_and_give_the_step(C):
+    """``sliced_blocks`` (SELL-C) keeps every node block, each at its slice's row b and its node's lane, and the
+    step on them (``with_force(sliced_force(C))``) gives the product's state after one step to rounding."""
+    import numpy as np
+    import step_anatomy
+
+    from flexwheel.kernels import make_integrator
+    from flexwheel.kernels import verify as V
+    from flexwheel.kernels.warp_backend import step_kernel
+
+    model = V.verification_model(0.08, 1)
+    it = make_integrator(model, V.omega_of(model, 300.0), 3, backend="warp")
+    b = it._b
+    nt = b.nodes
+    nptr, scol, sval = step_anatomy.sliced_blocks(nt.bptr, nt.bcol, nt.bval, C)
+    for i in range(len(nt.bptr) - 1):
+        r0, n = nptr[2 * i], nptr[2 * i + 1]
+        assert n == nt.bptr[i + 1] - nt.bptr[i]
+        for j, e in enumerate(range(nt.bptr[i], nt.bptr[i + 1])):
+            assert scol[C * (r0 + j) + i % C] == nt.bcol[e]
+            assert np.array_equal(sval[C * (12 * (r0 + j) + np.arange(12)) + i % C], nt.bval[e])
+    rng = np.random.default_rng(4)
+    it.set_state(rng.standard_normal((4, 2, model.n)) * 1e-6, rng.standard_normal((4, 2, model.n)) * 1e-3)
+    src, dst = b.bufs[b.cur], b.bufs[1 - b.cur]
+    tables = [wp.array(nptr, dtype=wp.int32), wp.array(scol, dtype=wp.int32), wp.array(sval, dtype=wp.float64)]
+    out = []
+    for kernel, arrays in ((step_kernel, None), (step_anatomy.with_force(step_anatomy.sliced_force(C)), tables)):
+        inputs = b._step_inputs(0, src, dst)
+        if arrays:
+            inputs[2:5] = arrays
+        for x in dst:
+            x.fill_(np.nan)
+        wp.launch(kernel, dim=b.tab.n_nodes * b.tab.nh, inputs=inputs, device=b.device)
+        out.append(np.concatenate([x.numpy() for x in dst]))
+    assert np.isfinite(out[1]).all() and np.abs(out[0]).max() > 0
+    assert np.abs(out[1] - out[0]).max() <= 1e-14 * np.abs(out[0]).max()
+
+
 def test_use_order_sets_the_node_tables_curve_and_window(monkeypatch):
     """step_anatomy.use_order: "hilbert8" / "rcm64" set the node tables' curve and window (a permutation, windows
     sorted by block count), a bad name is refused."""
