@@ -127,6 +127,40 @@ def agreement(model, dtc, H, backend, device, n=256):
 _PRODUCT: dict = {}
 
 
+# Patches of kernels/warp_backend.py's source timed as variants of its flow schedule (``patched_backend``):
+# "cg": the state read through L2 only (__ldcg) and no fence after a neighbour's counter is seen; "sleep": a
+# neighbour's counter polled every 32 ns (__nanosleep) instead of back to back.
+PATCHES = {
+    "cg": [("}\n__threadfence();\n#endif", "}\n#endif"),
+           ('@wp.func_native("return x.data[o];")',
+            '@wp.func_native("""\n#if defined(__CUDA_ARCH__)\nreturn __ldcg(x.data + o);\n#else\nreturn x.data[o];\n'
+            '#endif\n""")')],
+    "sleep": [("while (*p < s) {", "while (*p < s) {\n    __nanosleep(32);")],
+}
+
+
+def patched_backend(name: str):
+    """WarpBackend of a copy of kernels/warp_backend.py with PATCHES[name] applied, imported from a file of its own
+    (Warp reads its kernels' source) as a module of flexwheel.kernels."""
+    import importlib.util
+    import tempfile
+
+    import flexwheel.kernels.warp_backend as wb
+
+    src = Path(wb.__file__).read_text()
+    for old, new in PATCHES[name]:
+        if old not in src:
+            raise ValueError(f"patch {name!r}: {old!r} is not in warp_backend.py")
+        src = src.replace(old, new, 1)
+    path = Path(tempfile.mkdtemp()) / f"warp_backend_{name}.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location(f"flexwheel.kernels.warp_backend_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod.WarpBackend
+
+
 def use_warp_variant(variant: str, threads: int | None = None) -> None:
     """Point backend 'warp' at the product ("product": schedule and block size tuned on the card, ``WarpBackend``),
     one of its two schedules alone ("graph": a step a launch in CUDA graphs; "flow": a block of steps a launch), or
@@ -137,6 +171,8 @@ def use_warp_variant(variant: str, threads: int | None = None) -> None:
     product = _PRODUCT.setdefault("product", wb.WarpBackend)
     if variant in ("graph", "flow"):
         base = type(f"{variant.title()}Backend", (product,), {"schedule": variant})
+    elif variant.startswith("flow-"):
+        base = type(f"Flow{variant[5:].title()}Backend", (patched_backend(variant[5:]),), {"schedule": "flow"})
     elif variant == "split":
         sys.path.insert(0, str(Path(__file__).parent))
         from warp_split import SplitBackend
@@ -287,10 +323,11 @@ def main(argv=None) -> int:
     b.add_argument("--out")
     b.add_argument("--warp-threads", type=int, default=None,
                    help="CUDA threads per block of the Warp step kernel (default: tuned, WarpBackend._tune)")
-    b.add_argument("--warp-variant", default="product", choices=["product", "graph", "flow", "split"],
+    b.add_argument("--warp-variant", default="product",
+                   choices=["product", "graph", "flow", *[f"flow-{k}" for k in PATCHES], "split"],
                    help="product: schedule and block size tuned (WarpBackend._tune); graph: a step a launch in CUDA "
-                   "graphs; flow: a block of steps a launch (flow_kernel); split: the two-kernel candidate in "
-                   "benchmarks/warp_split.py")
+                   "graphs; flow: a block of steps a launch (flow_kernel); flow-NAME: flow with PATCHES[NAME]; "
+                   "split: the two-kernel candidate in benchmarks/warp_split.py")
     b.add_argument("--taichi-launch", default="graph", choices=["graph", "direct"],
                    help="graph: the product's (a block of steps as one ti.graph run); direct: a launch every UNROLL steps")
     c = sub.add_parser("axis-cut")

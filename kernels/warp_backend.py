@@ -24,6 +24,7 @@ the per-block check reads one int. The energies are summed on the device too (``
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 import warp as wp
@@ -296,7 +297,7 @@ def step_kernel(j: int, nh: int, bptr: I, bcol: I, bval: F, uh_in: F, v_in: F, u
 
 
 # The thread blocks of ``flow_kernel`` wait for their neighbours (CUDA; a CPU launch never calls these).
-SPINS = wp.constant(1 << 22)  # polls of one neighbour's counter before a block gives up (flag bit 2: ``FlowTimeout``)
+SPINS = wp.constant(1 << 22)  # polls of one neighbour's counter before a block gives up (flag bit 2, ``ok``)
 
 
 @wp.func_native("""
@@ -456,6 +457,7 @@ class WarpBackend:
         self.cur = 0
         self.graphs = {}  # CUDA: (steps, buffer pair at the start) -> the captured launches
         self.flows = {}  # CUDA: threads a block -> flow_kernel's (ranges, dptr, deps, progress) (``_flow_launch``)
+        self._last_m = 0  # CUDA: steps of the last block (run again as graphs if a flow block timed out, ``ok``)
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
     # state: bufs[cur] = (uh, v), each flat (3N, 2, nh) in internal node order (``NodeTables``)
@@ -478,15 +480,19 @@ class WarpBackend:
         self.flag.zero_()
 
     def ok(self) -> bool:
+        """The block just run left a finite state. A flow block whose thread blocks waited in vain (flag bit 2: the
+        card did not hold them all at once, e.g. shared with other work) is run again from its snapshot as graphs,
+        which the rest of the run then uses (with a warning)."""
         f = int(self.flag.numpy()[0])
         if f & 2:
-            self._timeout()
+            warnings.warn(f"Warp flow kernel: a thread block waited {int(SPINS)} polls for a neighbour (the card did "
+                          "not hold all of its thread blocks at once); the block is run again, and the run goes on, "
+                          "as CUDA graphs", RuntimeWarning, stacklevel=2)
+            self.restore()
+            self.schedule, self.threads = "graph", None
+            self._advance_cuda(self._last_m)
+            return self.ok()
         return f == 0
-
-    def _timeout(self):
-        raise KernelError(f"Warp flow kernel: a thread block waited {int(SPINS)} polls for a neighbour, so this card "
-                          "did not hold all of its thread blocks at once (shared with other work?); set "
-                          "WarpBackend.schedule = 'graph'")
 
     def energy_sums(self):
         uh, v = self.bufs[self.cur]
@@ -519,6 +525,7 @@ class WarpBackend:
 
     def _advance_cuda(self, m):
         """CUDA: the m steps as the tuned or set schedule runs them (tuned before the first block)."""
+        self._last_m = m
         if self.schedule is None or self.threads is None:
             self.schedule, self.threads = self._tune([c for c in self.CANDIDATES if self.schedule in (None, c[0])
                                                       and self.threads in (None, c[1])] or [("graph", self.threads)])
@@ -584,7 +591,9 @@ class WarpBackend:
                 continue
             best[schedule, tb] = min(times[1:])
         if not best:
-            self._timeout()
+            warnings.warn("Warp flow kernel: no flow candidate ran on this card (its thread blocks waited in vain); "
+                          "the run uses CUDA graphs", RuntimeWarning, stacklevel=3)
+            return "graph", 128
         return min(best, key=best.get)
 
     def _advance_graph(self, m):

@@ -363,14 +363,9 @@ def test_kick_without_Av_and_D6_tables_is_the_reference_kick(vmodel, omega, fram
     assert np.abs(out[backend] - out["numpy"]).max() <= 1e-13 * np.abs(out["numpy"]).max()
 
 
-@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
-def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega):
-    """The CUDA path's graphs (one per block length and starting buffer pair) run on Warp's CPU device with the
-    capture emulated (the launches recorded, then replayed): blocks of 256, 131, 1, 131 and 256 steps give the
-    NumPy reference's state, the second 131-step block replays the first one's graph, the last 256 a new one; the
-    block size is tuned first (``_tune``: one graph a candidate, replayed on copies of the state)."""
-    import flexwheel.kernels.warp_backend as wb
-
+def _emulate_capture(monkeypatch, wb) -> list:
+    """CUDA graph capture on Warp's CPU device: wp.ScopedCapture records the launches, wp.capture_launch replays
+    them; returns the list of the replayed graphs' ids."""
     launch, replays = wb.wp.launch, []
 
     class Capture:
@@ -391,6 +386,18 @@ def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega
 
     monkeypatch.setattr(wb.wp, "ScopedCapture", Capture)
     monkeypatch.setattr(wb.wp, "capture_launch", replay)
+    return replays
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega):
+    """The CUDA path's graphs (one per block length and starting buffer pair) run on Warp's CPU device with the
+    capture emulated (the launches recorded, then replayed): blocks of 256, 131, 1, 131 and 256 steps give the
+    NumPy reference's state, the second 131-step block replays the first one's graph, the last 256 a new one; the
+    block size is tuned first (``_tune``: one graph a candidate, replayed on copies of the state)."""
+    import flexwheel.kernels.warp_backend as wb
+
+    replays = _emulate_capture(monkeypatch, wb)
     monkeypatch.setattr(wb.WarpBackend, "_advance_cpu", wb.WarpBackend._advance_cuda)
     monkeypatch.setattr(wb.WarpBackend, "schedule", "graph")  # the flow kernel needs CUDA (test below)
     U, V_ = _random_state(vmodel, H, seed=4)
@@ -467,13 +474,44 @@ def test_warp_flow_kernel_in_one_thread_gives_the_reference_state(monkeypatch, v
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
-def test_warp_flow_timeout_is_an_error_that_names_the_remedy(vmodel, omega):
-    """A flow block that waited too long (flag bit 2, set on the GPU) is reported as a KernelError naming the
-    graph schedule, not as a non-finite state."""
-    it = make_integrator(vmodel, omega, H, backend="warp")
-    it._b.flag.fill_(2)
-    with pytest.raises(KernelError, match="schedule = 'graph'"):
-        it._b.ok()
+def test_warp_flow_block_that_timed_out_is_run_again_as_graphs(monkeypatch, vmodel, omega):
+    """A flow block whose thread blocks waited in vain (flag bit 2, as a GPU shared with other work would set it;
+    here the one-thread flow launch on the CPU sets it after running) is run again from the block's snapshot as
+    CUDA graphs (capture emulated as above), with a warning; the run goes on as graphs and gives the reference's
+    state."""
+    import flexwheel.kernels.warp_backend as wb
+
+    _emulate_capture(monkeypatch, wb)
+    flow = wb.WarpBackend._flow_launch
+
+    def timed_out(self, m, tb, src, dst, flag):
+        flow(self, m, tb, src, dst, flag)
+        flag.fill_(2)
+
+    monkeypatch.setattr(wb.WarpBackend, "_advance_cpu", wb.WarpBackend._advance_cuda)
+    monkeypatch.setattr(wb.WarpBackend, "flow_blocks", lambda self, tb: 1)
+    monkeypatch.setattr(wb.WarpBackend, "_flow_launch", timed_out)
+    monkeypatch.setattr(wb.WarpBackend, "schedule", "flow")
+    monkeypatch.setattr(wb.WarpBackend, "threads", 1)
+    U, V_ = _random_state(vmodel, H, seed=7)
+    lengths = (131, 256)
+    F = np.random.default_rng(7).uniform(0.0, 1e5, (sum(lengths), 2, 2))
+    states = []
+    for be in ("numpy", "warp"):
+        it = make_integrator(vmodel, omega, H, backend=be)
+        it.set_state(U, V_, t=0.0)
+        done = 0
+        for n in lengths:
+            if be == "warp" and done == 0:
+                with pytest.warns(RuntimeWarning, match="run again, and the run goes on, as CUDA graphs"):
+                    it.step(n, F[done:done + n])
+            else:
+                it.step(n, F[done:done + n])
+            done += n
+        states.append(it.state())
+    assert it._b.schedule == "graph" and sorted(it._b.graphs) == [(131, 1), (256, 0)]  # restored in place
+    for a, b in zip(*states):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
 
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
