@@ -1,6 +1,7 @@
 """Explicit time integrators (kernels/): operators, stability, energy, constraints, backends, frequency domain."""
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import replace
 
@@ -363,6 +364,27 @@ def test_kick_without_Av_and_D6_tables_is_the_reference_kick(vmodel, omega, fram
     assert np.abs(out[backend] - out["numpy"]).max() <= 1e-13 * np.abs(out["numpy"]).max()
 
 
+def _blocks_against_reference(vmodel, omega, lengths, seed: int, warns: str | None = None):
+    """Blocks of ``lengths`` steps from one random start and load history on the NumPy reference and on Warp: the
+    states agree to 1e-9; warns: the RuntimeWarning Warp's first block must raise. Returns the Warp integrator."""
+    U, V_ = _random_state(vmodel, H, seed=seed)
+    F = np.random.default_rng(seed).uniform(0.0, 1e5, (sum(lengths), 2, 2))
+    states = []
+    for be in ("numpy", "warp"):
+        it = make_integrator(vmodel, omega, H, backend=be)
+        it.set_state(U, V_, t=0.0)
+        done = 0
+        for n in lengths:
+            first = be == "warp" and done == 0 and warns
+            with pytest.warns(RuntimeWarning, match=warns) if first else contextlib.nullcontext():
+                it.step(n, F[done:done + n])
+            done += n
+        states.append(it.state())
+    for a, b in zip(*states):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
+    return it
+
+
 def _emulate_capture(monkeypatch, wb) -> list:
     """CUDA graph capture on Warp's CPU device: wp.ScopedCapture records the launches, wp.capture_launch replays
     them; returns the list of the replayed graphs' ids."""
@@ -400,26 +422,13 @@ def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega
     replays = _emulate_capture(monkeypatch, wb)
     monkeypatch.setattr(wb.WarpBackend, "_advance_cpu", wb.WarpBackend._advance_cuda)
     monkeypatch.setattr(wb.WarpBackend, "schedule", "graph")  # the flow kernel needs CUDA (test below)
-    U, V_ = _random_state(vmodel, H, seed=4)
-    lengths = (256, 131, 1, 131, 256)
-    F = np.random.default_rng(4).uniform(0.0, 1e5, (sum(lengths), 2, 2))
-    states = []
-    for be in ("numpy", "warp"):
-        it = make_integrator(vmodel, omega, H, backend=be)
-        it.set_state(U, V_, t=0.0)
-        done = 0
-        for n in lengths:
-            it.step(n, F[done:done + n])
-            done += n
-        states.append(it.state())
+    it = _blocks_against_reference(vmodel, omega, (256, 131, 1, 131, 256), seed=4)
     assert sorted(it._b.graphs) == [(1, 1), (131, 0), (256, 0), (256, 1)]
     tune, run = replays[:-5], replays[-5:]
     assert run[1] == run[3] and len(set(run)) == 4 and not set(run) & set(tune)
     # the block size was tuned once, before the first graph, on copies (the state above is the reference's)
     graphs = [tb for schedule, tb in wb.WarpBackend.CANDIDATES if schedule == "graph"]
     assert len(set(tune)) == len(graphs) and it._b.threads in graphs
-    for a, b in zip(*states):
-        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
 
 
 @pytest.mark.parametrize("nh,groups", [(4, 7), (4, 1), (9, 50), (17, 3)])
@@ -456,21 +465,8 @@ def test_warp_flow_kernel_in_one_thread_gives_the_reference_state(monkeypatch, v
     monkeypatch.setattr(wb.WarpBackend, "flow_blocks", lambda self, tb: 1)
     monkeypatch.setattr(wb.WarpBackend, "schedule", "flow")
     monkeypatch.setattr(wb.WarpBackend, "threads", 1)
-    U, V_ = _random_state(vmodel, H, seed=6)
-    lengths = (256, 131, 1)
-    F = np.random.default_rng(6).uniform(0.0, 1e5, (sum(lengths), 2, 2))
-    states = []
-    for be in ("numpy", "warp"):
-        it = make_integrator(vmodel, omega, H, backend=be)
-        it.set_state(U, V_, t=0.0)
-        done = 0
-        for n in lengths:
-            it.step(n, F[done:done + n])
-            done += n
-        states.append(it.state())
+    it = _blocks_against_reference(vmodel, omega, (256, 131, 1), seed=6)
     assert list(it._b.flows) == [1] and it._b.flows[1][3].numpy().tolist() == [1]  # progress after the last block
-    for a, b in zip(*states):
-        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
@@ -493,25 +489,9 @@ def test_warp_flow_block_that_timed_out_is_run_again_as_graphs(monkeypatch, vmod
     monkeypatch.setattr(wb.WarpBackend, "_flow_launch", timed_out)
     monkeypatch.setattr(wb.WarpBackend, "schedule", "flow")
     monkeypatch.setattr(wb.WarpBackend, "threads", 1)
-    U, V_ = _random_state(vmodel, H, seed=7)
-    lengths = (131, 256)
-    F = np.random.default_rng(7).uniform(0.0, 1e5, (sum(lengths), 2, 2))
-    states = []
-    for be in ("numpy", "warp"):
-        it = make_integrator(vmodel, omega, H, backend=be)
-        it.set_state(U, V_, t=0.0)
-        done = 0
-        for n in lengths:
-            if be == "warp" and done == 0:
-                with pytest.warns(RuntimeWarning, match="run again, and the run goes on, as CUDA graphs"):
-                    it.step(n, F[done:done + n])
-            else:
-                it.step(n, F[done:done + n])
-            done += n
-        states.append(it.state())
+    it = _blocks_against_reference(vmodel, omega, (131, 256), seed=7,
+                                   warns="run again, and the run goes on, as CUDA graphs")
     assert it._b.schedule == "graph" and sorted(it._b.graphs) == [(131, 1), (256, 0)]  # restored in place
-    for a, b in zip(*states):
-        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max()
 
 
 @pytest.mark.parametrize("backend", ["warp", "taichi"])
