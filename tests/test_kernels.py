@@ -592,8 +592,13 @@ def test_kernel_resources_counts_ptx_and_warp_balance(vmodel, tmp_path):
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
-def test_benchmark_split_variant_matches_the_reference():
-    """The two-kernel Warp candidate timed by benchmarks/bench_kernels.py computes the same steps (CPU device)."""
+@pytest.mark.parametrize("variant,name,threads,schedule", [("split", "SplitBackend", 256, "graph"),
+                                                           ("flow-cg", "FlowCgBackend", None, "flow")])
+def test_benchmark_warp_variants_match_the_reference(variant, name, threads, schedule):
+    """Warp variants timed by benchmarks/bench_kernels.py compute the same steps on the CPU device: the two-kernel
+    candidate, and a flow variant made by patching warp_backend.py's source (``patched_backend``: its module holds
+    the patched text)."""
+    import inspect
     import sys
     from pathlib import Path
 
@@ -602,14 +607,18 @@ def test_benchmark_split_variant_matches_the_reference():
 
     import flexwheel.kernels.warp_backend as wb
 
-    product, threads = wb.WarpBackend, wb.WarpBackend.threads
+    product, threads0 = wb.WarpBackend, wb.WarpBackend.threads
     try:
-        bench_kernels.use_warp_variant("split", 256)
-        assert wb.WarpBackend.__name__ == "SplitBackend" and wb.WarpBackend.threads == 256
+        bench_kernels.use_warp_variant(variant, threads)
+        assert wb.WarpBackend.__name__ == name and wb.WarpBackend.threads == threads
+        assert wb.WarpBackend.schedule == schedule
+        if variant.startswith("flow-"):
+            src = inspect.getsource(sys.modules[wb.WarpBackend.__mro__[1].__module__])
+            assert all(new in src for _, new in bench_kernels.PATCHES[variant[5:]])
         res = V.backend_agreement(V.VerifyConfig(), n_steps=40, backends=("warp",))
     finally:
         bench_kernels.use_warp_variant("product")
-    assert wb.WarpBackend is product and product.threads == threads
+    assert wb.WarpBackend is product and product.threads == threads0
     assert len(res) == 2
     for key, err in res.items():
         assert err <= 1e-9, (key, err)
