@@ -132,24 +132,13 @@ _PRODUCT: dict = {}
 # neighbour's counter polled every 32 ns (__nanosleep) instead of back to back; "lean96": the flow kernel at 96
 # registers a thread (20 warps an SM at 128 threads a block, not 16), made to fit by one node-step call a round
 # (the buffers picked by parity first) and a force loop two blocks at a time, its last 8 B spilled to shared memory.
-LEAN_FLOW = ("""        f = lo + lane
-        while f < hi:
-            i = f / nh
-            if s % 2 == 0:
-                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Af, hval,
-                          load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
-            else:
-                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Af, hval,
-                          load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
-            f = f + tb""", """        uh_in, v_in, uh_out, v_out = uh_a, v_a, uh_b, v_b
-        if s % 2 == 1:
-            uh_in, v_in, uh_out, v_out = uh_b, v_b, uh_a, v_a
-        f = lo + lane
-        while f < hi:
-            i = f / nh
-            node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval,
-                      load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
-            f = f + tb""")
+LEAN_FLOW = [("        f = lo + lane\n",
+              "        uh_in, v_in, uh_out, v_out = uh_a, v_a, uh_b, v_b\n        if s % 2 == 1:\n"
+              "            uh_in, v_in, uh_out, v_out = uh_b, v_b, uh_a, v_a\n        f = lo + lane\n"),
+             ("            if s % 2 == 0:\n"
+              "                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b,",
+              "            if wp.static(True):  # the parity branch, once\n"
+              "                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out,")]
 TWO_BLOCKS = ("""    while b + 3 < e:
         f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x)) + (
             block_force(b + 2, k, nh, h, h2, bcol, bval, x) + block_force(b + 3, k, nh, h, h2, bcol, bval, x))
@@ -162,7 +151,7 @@ PATCHES = {
             '@wp.func_native("""\n#if defined(__CUDA_ARCH__)\nreturn __ldcg(x.data + o);\n#else\nreturn x.data[o];\n'
             '#endif\n""")')],
     "sleep": [("while (*p < s) {", "while (*p < s) {\n    __nanosleep(32);")],
-    "lean96": [LEAN_FLOW, TWO_BLOCKS,
+    "lean96": [*LEAN_FLOW, TWO_BLOCKS,
                ("@wp.kernel(grid_stride=False)\ndef flow_kernel(",
                 "@wp.kernel(grid_stride=False, cuda_max_registers=96, enable_cuda_smem_spilling=True)\n"
                 "def flow_kernel(")],
