@@ -531,7 +531,8 @@ class WarpBackend:
                                                       and self.threads in (None, c[1])] or [("graph", self.threads)])
         if self.schedule == "flow":
             self._flow_launch(m, self.threads, self.bufs[self.cur], self.bufs[1 - self.cur], self.flag)
-            self.cur = self.cur if m % 2 == 0 else 1 - self.cur
+            if m % 2:  # as on the CPU: an odd block ends in the other buffer pair
+                self.cur = 1 - self.cur
         else:
             self._advance_graph(m)
 
