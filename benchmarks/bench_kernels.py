@@ -129,133 +129,26 @@ _PRODUCT: dict = {}
 
 # Patches of kernels/warp_backend.py's source timed as variants of its flow schedule (``patched_backend``):
 # "cg": the state read through L2 only (__ldcg) and no fence after a neighbour's counter is seen; "sleep": a
-# neighbour's counter polled every 32 ns (__nanosleep) instead of back to back; "lean96": the flow kernel at 96
-# registers a thread (20 warps an SM at 128 threads a block, not 16), made to fit by one node-step call a round
-# (the buffers picked by parity first) and a force loop two blocks at a time, its last 8 B spilled to shared memory.
-LEAN_FLOW = [("        f = lo + lane\n",
-              "        uh_in, v_in, uh_out, v_out = uh_a, v_a, uh_b, v_b\n        if s % 2 == 1:\n"
-              "            uh_in, v_in, uh_out, v_out = uh_b, v_b, uh_a, v_a\n        f = lo + lane\n"),
-             ("            if s % 2 == 0:\n"
-              "                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b,",
-              "            if wp.static(True):  # the parity branch, once\n"
-              "                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_in, v_in, uh_out, v_out,")]
-TWO_BLOCKS = ("""    while b + 3 < e:
-        f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x)) + (
-            block_force(b + 2, k, nh, h, h2, bcol, bval, x) + block_force(b + 3, k, nh, h, h2, bcol, bval, x))
-        b = b + 4""", """    while b + 1 < e:
-        f = f + (block_force(b, k, nh, h, h2, bcol, bval, x) + block_force(b + 1, k, nh, h, h2, bcol, bval, x))
-        b = b + 2""")
-# "tiles": each thread block copies the values and columns of its nodes' blocks into shared memory once a launch
-# (the same items every step) and reads them from there at every step, not through L1/L2; held to 128 registers a
-# thread as the product's flow kernel is (left alone, the compiler takes 132 and an SM holds 12 warps, not 16).
-TILE_CODE = '''
-TILE = 320  # node blocks a thread block keeps in shared memory on CUDA: 12 float64 and an int32 column each (31 KB)
-TILE_CPU = 1 << 16  # the same on the CPU (static arrays; one thread block of one thread stages every node's blocks)
-
-
-@wp.func_native("""
-#if defined(__CUDA_ARCH__)
-__shared__ double vals[12 * 320];
-#else
-static double vals[12 << 16];
-#endif
-if (store) vals[o] = y;
-return vals[o];
-""")
-def tile_value(o: int, y: wp.float64, store: int) -> wp.float64: ...
-
-
-@wp.func_native("""
-#if defined(__CUDA_ARCH__)
-__shared__ int cols[320];
-#else
-static int cols[1 << 16];
-#endif
-if (store) cols[o] = c;
-return cols[o];
-""")
-def tile_column(o: int, c: int, store: int) -> int: ...
-
-
-@wp.func
-def tile_block(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, x: F):
-    """``block_force`` with block b's values and column read from the thread block's tile (b counted from its
-    first block)."""
-    q = 12 * b
-    z = wp.float64(0.0)
-    return block_values_apply(h, h2, tile_value(q, z, 0), tile_value(q + 1, z, 0), tile_value(q + 2, z, 0),
-                              tile_value(q + 3, z, 0), tile_value(q + 4, z, 0), tile_value(q + 5, z, 0),
-                              tile_value(q + 6, z, 0), tile_value(q + 7, z, 0), tile_value(q + 8, z, 0),
-                              tile_value(q + 9, z, 0), tile_value(q + 10, z, 0), tile_value(q + 11, z, 0),
-                              state6(x, 6 * nh * tile_column(b, 0, 0) + k, nh))
-
-
-@wp.func
-def tile_force(i: int, k: int, nh: int, h: wp.float64, b0: int, bptr: I, x: F):
-    """``node_force`` from the tile (the thread block's blocks start at b0)."""
-    h2 = h * h
-    f = vec6d()
-    b = int(ldi(bptr, i)) - b0
-    e = int(ldi(bptr, i + 1)) - b0
-    while b + 3 < e:
-        f = f + (tile_block(b, k, nh, h, h2, x) + tile_block(b + 1, k, nh, h, h2, x)) + (
-            tile_block(b + 2, k, nh, h, h2, x) + tile_block(b + 3, k, nh, h, h2, x))
-        b = b + 4
-    while b < e:
-        f = f + tile_block(b, k, nh, h, h2, x)
-        b = b + 1
-    return f
-
-
-@wp.func
-def tile_step(i: int, k: int, j: int, nh: int, b0: int, bptr: I, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
-              cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
-              dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
-    """``node_step`` with the force from the tile."""
-    h = ld(hval, k)
-    f6 = tile_force(i, k, nh, h, b0, bptr, uh_in)
-    if beta > wp.float64(0.0):
-        f6 = f6 + beta * tile_force(i, k, nh, h, b0, bptr, v_in)
-    node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index, load_table,
-                forces, taus, fc0, omega, dt, lagrangian, nq, flag)
-
-
-@wp.kernel(grid_stride=False, cuda_max_registers=128)
-def flow_kernel('''
-TILES = [("\n@wp.kernel(grid_stride=False)\ndef flow_kernel(", TILE_CODE),
-         ("    d1 = ldi(dptr, g + 1)\n",
-          "    d1 = ldi(dptr, g + 1)\n    b0 = int(ldi(bptr, lo / nh))\n    nb = int(ldi(bptr, (hi - 1) / nh + 1)) - b0\n"
-          "    q = lane\n    while q < nb:\n        tile_column(q, ldi(bcol, b0 + q), 1)\n        q = q + tb\n"
-          "    q = lane\n    while q < 12 * nb:\n        tile_value(q, ld(bval, 12 * b0 + q), 1)\n        q = q + tb\n"
-          "    sync_block()\n"),
-         ("                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b,",
-          "                tile_step(i, f - nh * i, s, nh, b0, bptr, uh_a, v_a, uh_b, v_b,"),
-         ("                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a,",
-          "                tile_step(i, f - nh * i, s, nh, b0, bptr, uh_b, v_b, uh_a, v_a,"),
-         ('("flow", 256),\n                  ("flow", 512))', '("flow", 256))'),
-         ("            sched = flow_schedule(self.nodes.bptr, self.nodes.bcol, self.tab.nh, self.flow_blocks(tb))\n",
-          "            sched = flow_schedule(self.nodes.bptr, self.nodes.bcol, self.tab.nh, self.flow_blocks(tb))\n"
-          "            r, bp, nh = sched[0].astype(np.int64), self.nodes.bptr, self.tab.nh\n"
-          "            need = int((bp[(r[1:] - 1) // nh + 1] - bp[r[:-1] // nh]).max())\n"
-          "            if need > (TILE_CPU if self.device.is_cpu else TILE):\n"
-          "                raise KernelError(f\"flow tiles: a thread block needs {need} node blocks, more than its tile \"\n"
-          "                                  f\"holds at {tb} threads\")\n")]
-# "acqrel": the neighbour waits and the publish fenced with fence.acq_rel.gpu instead of __threadfence (fence.sc).
-ACQREL = [("}\n__threadfence();\n#endif", "}\nasm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n#endif"),
-          ("    __threadfence();\n    *((volatile int*)progress.data + g) = s;",
-           "    asm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n    *((volatile int*)progress.data + g) = s;")]
+# neighbour's counter polled every 32 ns (__nanosleep) instead of back to back; "acqrel": the waits and the publish
+# fenced with fence.acq_rel.gpu instead of __threadfence (fence.sc); "notile": the node blocks read from global
+# memory at every step, as before the tile (the eighth session's flow kernel); "tile192": a tile of 192 node blocks
+# instead of 320 (less shared memory a thread block, more L1; 128 threads a block only, on the default wheelset).
+# Measured and dropped since (ninth session, kernels_h100.md): "lean96", the flow kernel at 96 registers a thread.
+NOTILE = [(f"                tile_step(i, f - nh * i, s, nh, b0, bptr, {x},",
+           f"                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, {x},")
+          for x in ("uh_a, v_a, uh_b, v_b", "uh_b, v_b, uh_a, v_a")] + [
+    ("    stage_tile(lane, tb, b0, int(ldi(bptr, (hi - 1) / nh + 1)) - b0, bcol, bval)\n", "")]
 PATCHES = {
     "cg": [("}\n__threadfence();\n#endif", "}\n#endif"),
            ('@wp.func_native("return x.data[o];")',
             '@wp.func_native("""\n#if defined(__CUDA_ARCH__)\nreturn __ldcg(x.data + o);\n#else\nreturn x.data[o];\n'
             '#endif\n""")')],
     "sleep": [("while (*p < s) {", "while (*p < s) {\n    __nanosleep(32);")],
-    "lean96": [*LEAN_FLOW, TWO_BLOCKS,
-               ("@wp.kernel(grid_stride=False)\ndef flow_kernel(",
-                "@wp.kernel(grid_stride=False, cuda_max_registers=96, enable_cuda_smem_spilling=True)\n"
-                "def flow_kernel(")],
-    "tiles": TILES,
-    "acqrel": ACQREL,
+    "acqrel": [("}\n__threadfence();\n#endif", "}\nasm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n#endif"),
+               ("    __threadfence();\n    *((volatile int*)progress.data + g) = s;",
+                "    asm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n    *((volatile int*)progress.data + g) = s;")],
+    "notile": NOTILE,
+    "tile192": [("TILE = 320", "TILE = 192"), ("vals[12 * 320]", "vals[12 * 192]"), ("cols[320]", "cols[192]")],
 }
 
 
@@ -470,7 +363,7 @@ def main(argv=None) -> int:
                    type=warp_variant,
                    help="product: schedule and block size tuned (WarpBackend._tune); graph: a step a launch in CUDA "
                    "graphs; flow: a block of steps a launch (flow_kernel); flow-NAME: flow with PATCHES[NAME] "
-                   f"({', '.join(PATCHES)}; several joined by '+', e.g. flow-tiles+acqrel); "
+                   f"({', '.join(PATCHES)}; several joined by '+', e.g. flow-notile+acqrel); "
                    "split: the two-kernel candidate in benchmarks/warp_split.py")
     b.add_argument("--taichi-launch", default="graph", choices=["graph", "direct"],
                    help="graph: the product's (a block of steps as one ti.graph run); direct: a launch every UNROLL steps")

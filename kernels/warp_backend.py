@@ -38,6 +38,7 @@ vec6d = wp.types.vector(length=6, dtype=wp.float64)
 F = wp.array(dtype=wp.float64)
 I = wp.array(dtype=wp.int32)
 WLIMIT = wp.constant(wp.float64(LIMIT))
+SHARED_PER_SM = {80: 167936, 86: 102400, 87: 167936, 89: 102400, 90: 233472}  # bytes, by device.arch
 GRAPHS = 8  # CUDA graphs kept, one per block length and starting buffer pair (a run uses two to four)
 
 
@@ -336,7 +337,99 @@ progress.data[g] = s;
 def publish(progress: I, g: int, s: int): ...
 
 
-@wp.kernel(grid_stride=False)
+# ``flow_kernel``'s thread block owns the same items at every step of a launch, so it copies the values and
+# columns of its nodes' blocks into shared memory once (``stage_tile``) and reads them from there at every step
+# (``tile_force``), not through L1/L2: 16-23 % faster than reading them from global memory (H200, ninth session).
+TILE = 320  # node blocks a CUDA thread block holds: 12 float64 values and an int32 column each (32 000 B)
+TILE_BYTES = TILE * (12 * 8 + 4)
+TILE_CPU = 1 << 16  # the same on the CPU (static arrays; a CPU launch is one thread block of one thread)
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+__shared__ double vals[12 * 320];
+#else
+static double vals[12 << 16];
+#endif
+if (store) vals[o] = y;
+return vals[o];
+""")
+def tile_value(o: int, y: wp.float64, store: int) -> wp.float64:
+    """Value o of the thread block's tile (y stored there first if store != 0)."""
+    ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+__shared__ int cols[320];
+#else
+static int cols[1 << 16];
+#endif
+if (store) cols[o] = c;
+return cols[o];
+""")
+def tile_column(o: int, c: int, store: int) -> int:
+    """Column o of the thread block's tile (c stored there first if store != 0)."""
+    ...
+
+
+@wp.func
+def stage_tile(lane: int, tb: int, b0: int, nb: int, bcol: I, bval: F):
+    """Node blocks b0 .. b0 + nb - 1 (columns and values) into the tile, the tb threads of the block together."""
+    q = lane
+    while q < nb:
+        tile_column(q, ldi(bcol, b0 + q), 1)
+        q = q + tb
+    q = lane
+    while q < 12 * nb:
+        tile_value(q, ld(bval, 12 * b0 + q), 1)
+        q = q + tb
+    sync_block()
+
+
+@wp.func
+def tile_block(b: int, k: int, nh: int, h: wp.float64, h2: wp.float64, x: F):
+    """``block_force`` of the tile's block b."""
+    q = 12 * b
+    z = wp.float64(0.0)
+    return block_values_apply(h, h2, tile_value(q, z, 0), tile_value(q + 1, z, 0), tile_value(q + 2, z, 0),
+                              tile_value(q + 3, z, 0), tile_value(q + 4, z, 0), tile_value(q + 5, z, 0),
+                              tile_value(q + 6, z, 0), tile_value(q + 7, z, 0), tile_value(q + 8, z, 0),
+                              tile_value(q + 9, z, 0), tile_value(q + 10, z, 0), tile_value(q + 11, z, 0),
+                              state6(x, 6 * nh * tile_column(b, 0, 0) + k, nh))
+
+
+@wp.func
+def tile_force(i: int, k: int, nh: int, h: wp.float64, b0: int, bptr: I, x: F):
+    """``node_force`` from the tile, which starts at node block b0 (the same four-at-a-time loop)."""
+    h2 = h * h
+    f = vec6d()
+    b = int(ldi(bptr, i)) - b0
+    e = int(ldi(bptr, i + 1)) - b0
+    while b + 3 < e:
+        f = f + (tile_block(b, k, nh, h, h2, x) + tile_block(b + 1, k, nh, h, h2, x)) + (
+            tile_block(b + 2, k, nh, h, h2, x) + tile_block(b + 3, k, nh, h, h2, x))
+        b = b + 4
+    while b < e:
+        f = f + tile_block(b, k, nh, h, h2, x)
+        b = b + 1
+    return f
+
+
+@wp.func
+def tile_step(i: int, k: int, j: int, nh: int, b0: int, bptr: I, uh_in: F, v_in: F, uh_out: F, v_out: F, mass: F,
+              cls: I, Af: F, hval: F, load_index: I, load_table: F, forces: F, taus: F, fc0: F, omega: wp.float64,
+              dt: wp.float64, beta: wp.float64, lagrangian: int, nq: int, flag: I):
+    """``node_step`` with the elastic force from the tile."""
+    h = ld(hval, k)
+    f6 = tile_force(i, k, nh, h, b0, bptr, uh_in)
+    if beta > wp.float64(0.0):
+        f6 = f6 + beta * tile_force(i, k, nh, h, b0, bptr, v_in)
+    node_update(i, k, j, nh, f6, uh_in, v_in, uh_out, v_out, mass, cls, Af, hval, load_index, load_table,
+                forces, taus, fc0, omega, dt, lagrangian, nq, flag)
+
+
+@wp.kernel(grid_stride=False, cuda_max_registers=128)
 def flow_kernel(nsteps: int, tb: int, nh: int, ranges: I, dptr: I, deps: I, progress: I, bptr: I, bcol: I, bval: F,
                 uh_a: F, v_a: F, uh_b: F, v_b: F, mass: F, cls: I, Af: F, hval: F, load_index: I, load_table: F,
                 forces: F, taus: F, fc0: F, omega: wp.float64, dt: wp.float64, beta: wp.float64, lagrangian: int,
@@ -344,7 +437,9 @@ def flow_kernel(nsteps: int, tb: int, nh: int, ranges: I, dptr: I, deps: I, prog
     """CUDA: a whole block of steps in one launch, every thread block resident (``WarpBackend.flow_blocks``).
     Thread block g advances its items (``operators.flow_schedule``) one step once each block it depends on has
     finished the step before (progress[d] >= s), then publishes progress[g] = s + 1: no barrier over the grid, and
-    a block may write the state its neighbours read at step s - 1 only once they are done with it."""
+    a block may write the state its neighbours read at step s - 1 only once they are done with it. Its nodes' blocks
+    are read from its tile (``stage_tile``, ``tile_step``). Held to 128 registers a thread (16 warps an SM; left
+    alone the compiler takes 132, and an SM holds 12)."""
     t = wp.tid()
     g = t / tb
     lane = t - tb * g
@@ -352,6 +447,8 @@ def flow_kernel(nsteps: int, tb: int, nh: int, ranges: I, dptr: I, deps: I, prog
     hi = ldi(ranges, g + 1)
     d0 = ldi(dptr, g)
     d1 = ldi(dptr, g + 1)
+    b0 = int(ldi(bptr, lo / nh))
+    stage_tile(lane, tb, b0, int(ldi(bptr, (hi - 1) / nh + 1)) - b0, bcol, bval)
     for s in range(nsteps):
         q = d0 + lane
         while q < d1:
@@ -362,10 +459,10 @@ def flow_kernel(nsteps: int, tb: int, nh: int, ranges: I, dptr: I, deps: I, prog
         while f < hi:
             i = f / nh
             if s % 2 == 0:
-                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_a, v_a, uh_b, v_b, mass, cls, Af, hval,
+                tile_step(i, f - nh * i, s, nh, b0, bptr, uh_a, v_a, uh_b, v_b, mass, cls, Af, hval,
                           load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
             else:
-                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, uh_b, v_b, uh_a, v_a, mass, cls, Af, hval,
+                tile_step(i, f - nh * i, s, nh, b0, bptr, uh_b, v_b, uh_a, v_a, mass, cls, Af, hval,
                           load_index, load_table, forces, taus, fc0, omega, dt, beta, lagrangian, nq, flag)
             f = f + tb
         publish(progress, g, s + 1)
@@ -425,8 +522,7 @@ class WarpBackend:
     # 128 at H = 16 and 32. At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
     schedule: str | None = None
     threads: int | None = None
-    CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 128), ("flow", 256),
-                  ("flow", 512))
+    CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 128), ("flow", 256))
 
     def __init__(self, tab: StepTables, device: str):
         wp.init()
@@ -456,7 +552,8 @@ class WarpBackend:
         self.parts = wp.zeros(4 * N * nh, dtype=wp.float64, device=d)
         self.cur = 0
         self.graphs = {}  # CUDA: (steps, buffer pair at the start) -> the captured launches
-        self.flows = {}  # CUDA: threads a block -> flow_kernel's (ranges, dptr, deps, progress) (``_flow_launch``)
+        self.flows = {}  # CUDA: threads a block -> flow_kernel's (ranges, dptr, deps, progress) (``_flow_tables``)
+        self.tile_needs = {}  # CUDA: threads a block -> the most node blocks a thread block stages in its tile
         self._last_m = 0  # CUDA: steps of the last block (run again as graphs if a flow block timed out, ``ok``)
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
@@ -543,19 +640,41 @@ class WarpBackend:
 
     def flow_blocks(self, tb: int) -> int:
         """Thread blocks of ``flow_kernel`` at tb threads the card holds at once: its compiled registers a thread
-        (allocated 8 at a time) against an SM's 64 K registers, 64 warps and 32 blocks (sm_80 - sm_90)."""
+        (allocated 8 at a time) against an SM's 64 K registers, 64 warps and 32 blocks (sm_80 - sm_90), and its
+        tile (plus the 1 KB CUDA keeps a block) against an SM's shared memory."""
         regs = -(-wp.get_cuda_kernel_properties(flow_kernel, self.device, block_dim=tb)["register_count"] // 8) * 8
         warps = -(-tb // 32)
-        return min(32, 65536 // (regs * 32 * warps), 64 // warps) * self.device.sm_count
+        shared = SHARED_PER_SM.get(self.device.arch, min(SHARED_PER_SM.values())) // (TILE_BYTES + 1024)
+        return min(32, 65536 // (regs * 32 * warps), 64 // warps, shared) * self.device.sm_count
+
+    def flow_fits(self, tb: int) -> bool:
+        """The flow kernel's tile holds the node blocks of every thread block at tb threads a block (those of its
+        first to its last node)."""
+        self._flow_tables(tb)
+        return self.tile_needs[tb] <= self.tile_cap
+
+    @property
+    def tile_cap(self) -> int:
+        """Node blocks the flow kernel's tile holds on this device."""
+        return TILE_CPU if self.device.is_cpu else TILE
+
+    def _flow_tables(self, tb: int):
+        """(ranges, dptr, deps, progress) of the flow schedule at tb threads a block, on the device (made once)."""
+        if tb not in self.flows:
+            sched = flow_schedule(self.nodes.bptr, self.nodes.bcol, self.tab.nh, self.flow_blocks(tb))
+            r, bp, nh = sched[0].astype(np.int64), self.nodes.bptr, self.tab.nh
+            self.tile_needs[tb] = int((bp[(r[1:] - 1) // nh + 1] - bp[r[:-1] // nh]).max())
+            self.flows[tb] = [wp.array(x, dtype=wp.int32, device=self.device) for x in sched] + [
+                wp.zeros(len(sched[0]) - 1, dtype=wp.int32, device=self.device)]
+        return self.flows[tb]
 
     def _flow_launch(self, m: int, tb: int, src, dst, flag):
         """CUDA: m steps from the buffer pair src (even steps src -> dst, odd dst -> src) as one launch of
         ``flow_kernel`` over every thread block the card holds at tb threads (``flow_blocks``, ``flow_schedule``,
-        made at the first launch at tb)."""
-        if tb not in self.flows:
-            sched = flow_schedule(self.nodes.bptr, self.nodes.bcol, self.tab.nh, self.flow_blocks(tb))
-            self.flows[tb] = [wp.array(x, dtype=wp.int32, device=self.device) for x in sched] + [
-                wp.zeros(len(sched[0]) - 1, dtype=wp.int32, device=self.device)]
+        made at the first launch at tb). Raises KernelError if the tile cannot hold a thread block's node blocks."""
+        if not self.flow_fits(tb):
+            raise KernelError(f"Warp flow kernel: at {tb} threads a block a thread block stages {self.tile_needs[tb]} "
+                              f"node blocks, more than its tile holds ({self.tile_cap}); use the graph schedule")
         ranges, dptr, deps, progress = self.flows[tb]
         progress.zero_()
         c = self.const
@@ -573,6 +692,8 @@ class WarpBackend:
         dim = self.tab.n_nodes * self.tab.nh
         best = {}
         for schedule, tb in candidates:
+            if schedule == "flow" and not self.flow_fits(tb):  # its tile cannot hold a thread block's node blocks
+                continue
             if schedule == "flow":
                 run = lambda tb=tb: self._flow_launch(steps, tb, bufs[0], bufs[1], flag)
             else:
@@ -592,8 +713,9 @@ class WarpBackend:
                 continue
             best[schedule, tb] = min(times[1:])
         if not best:
-            warnings.warn("Warp flow kernel: no flow candidate ran on this card (its thread blocks waited in vain); "
-                          "the run uses CUDA graphs", RuntimeWarning, stacklevel=3)
+            warnings.warn("Warp flow kernel: no flow candidate ran on this card (its thread blocks waited in vain, "
+                          "or its tile cannot hold a thread block's node blocks); the run uses CUDA graphs",
+                          RuntimeWarning, stacklevel=3)
             return "graph", 128
         return min(best, key=best.get)
 
