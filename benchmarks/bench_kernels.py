@@ -261,6 +261,7 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
             if be == "warp":
                 row["threads"] = it._b.block_dim
                 row["schedule"] = getattr(it._b, "schedule", None)
+                row["tune_us"] = {k: 1e6 * t for k, t in getattr(it._b, "tune_times", {}).items()}
             rows.append(row)
             lines.append(f"| {H} | {be} | {dev} | {sps:,.0f} | {nb / 1e6:.1f} | {row['gbs']:.0f} | "
                          f"{100 * row['frac_copy']:.0f} % | {row['speedup']:,.0f} | {diff:.1e} |")
@@ -268,6 +269,8 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
     tuned = [f"H = {r['H']}: {r['schedule']}, {r['threads']}" for r in rows if "threads" in r]
     if tuned:
         lines += ["", "Warp CUDA schedule and threads per block used: " + ", ".join(tuned)]
+        lines += [f"- H = {r['H']}, us a step as the tune timed them: "
+                  + ", ".join(f"{k} {t:.2f}" for k, t in r["tune_us"].items()) for r in rows if r.get("tune_us")]
     text = "\n".join(lines) + "\n"
     print(text)
     if out:

@@ -17,7 +17,8 @@ whichever is the faster on the card (``WarpBackend._tune``): "graph", one launch
 into a graph (wp.ScopedCapture) once per block length and starting buffer pair and replayed; or "flow", the whole
 block in one launch of ``flow_kernel``, every thread block resident, each waiting only for the thread blocks whose
 nodes its nodes couple to (``operators.flow_schedule``), so that there is neither a gap between launches nor the
-tail of a wave. On the CPU one launch of a serial kernel runs the whole block (Warp runs CPU kernel threads
+tail of a wave; a flow thread block owns the same items all the launch long, so it copies its nodes' blocks into
+a shared-memory tile once and reads them from there at every step. On the CPU one launch of a serial kernel runs the whole block (Warp runs CPU kernel threads
 serially anyway). Every thread flags a non-finite or overflowing value, so
 the per-block check reads one int. The energies are summed on the device too (``energy_kernel``).
 """
@@ -522,7 +523,8 @@ class WarpBackend:
     # 128 at H = 16 and 32. At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
     schedule: str | None = None
     threads: int | None = None
-    CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 128), ("flow", 256))
+    CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 64), ("flow", 96),
+                  ("flow", 128), ("flow", 256))
 
     def __init__(self, tab: StepTables, device: str):
         wp.init()
@@ -554,6 +556,7 @@ class WarpBackend:
         self.graphs = {}  # CUDA: (steps, buffer pair at the start) -> the captured launches
         self.flows = {}  # CUDA: threads a block -> flow_kernel's (ranges, dptr, deps, progress) (``_flow_tables``)
         self.tile_needs = {}  # CUDA: threads a block -> the most node blocks a thread block stages in its tile
+        self.tune_times = {}  # CUDA: "schedule threads" -> seconds a step, as ``_tune`` timed the candidates
         self._last_m = 0  # CUDA: steps of the last block (run again as graphs if a flow block timed out, ``ok``)
         self.scalars = (wp.float64(tab.omega), wp.float64(tab.dt), wp.float64(tab.beta), int(tab.lagrangian), self.nq)
 
@@ -717,6 +720,7 @@ class WarpBackend:
                           "or its tile cannot hold a thread block's node blocks); the run uses CUDA graphs",
                           RuntimeWarning, stacklevel=3)
             return "graph", 128
+        self.tune_times = {f"{schedule} {tb}": t / steps for (schedule, tb), t in best.items()}
         return min(best, key=best.get)
 
     def _advance_graph(self, m):

@@ -429,6 +429,7 @@ def test_warp_cuda_graphs_replay_blocks_of_any_length(monkeypatch, vmodel, omega
     # the block size was tuned once, before the first graph, on copies (the state above is the reference's)
     graphs = [tb for schedule, tb in wb.WarpBackend.CANDIDATES if schedule == "graph"]
     assert len(set(tune)) == len(graphs) and it._b.threads in graphs
+    assert set(it._b.tune_times) == {f"graph {tb}" for tb in graphs} and min(it._b.tune_times.values()) > 0
 
 
 @pytest.mark.parametrize("nh,groups", [(4, 7), (4, 1), (9, 50), (17, 3)])
