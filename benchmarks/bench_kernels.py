@@ -132,7 +132,8 @@ _PRODUCT: dict = {}
 # neighbour's counter polled every 32 ns (__nanosleep) instead of back to back; "acqrel": the waits and the publish
 # fenced with fence.acq_rel.gpu instead of __threadfence (fence.sc); "notile": the node blocks read from global
 # memory at every step, as before the tile (the eighth session's flow kernel); "tile192": a tile of 192 node blocks
-# instead of 320 (less shared memory a thread block, more L1; 128 threads a block only, on the default wheelset).
+# instead of 320 (less shared memory a thread block, more L1; 128 threads a block only, on the default wheelset);
+# "r168": the flow kernel held to 168 registers a thread instead of 128 (12 warps an SM at 128 threads, not 16).
 # Measured and dropped since (ninth session, kernels_h100.md): "lean96", the flow kernel at 96 registers a thread.
 NOTILE = [(f"                tile_step(i, f - nh * i, s, nh, b0, bptr, {x},",
            f"                node_step(i, f - nh * i, s, nh, bptr, bcol, bval, {x},")
@@ -149,6 +150,8 @@ PATCHES = {
                 "    asm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n    *((volatile int*)progress.data + g) = s;")],
     "notile": NOTILE,
     "tile192": [("TILE = 320", "TILE = 192"), ("vals[12 * 320]", "vals[12 * 192]"), ("cols[320]", "cols[192]")],
+    "r168": [("@wp.kernel(grid_stride=False, cuda_max_registers=128)\ndef flow_kernel(",
+              "@wp.kernel(grid_stride=False, cuda_max_registers=168)\ndef flow_kernel(")],
 }
 
 
