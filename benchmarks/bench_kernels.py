@@ -243,9 +243,9 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
              f"Warp step: {warp_variant}, CUDA threads per block: {warp_threads or 'tuned (WarpBackend._tune)'}; "
              "Taichi block launch: "
              f"{taichi_launch}", "",
-             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | x SciPy | "
-             "max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| H | backend | device | steps/s | bytes/step (MB) | achieved GB/s | % of copy | % of copy, node blocks "
+             "once a launch (flow) | x SciPy | max rel. diff vs numpy, state and energies (256 steps at H=8, 16 else) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     rows = []
     for H in Hs:
         ref, _ = time_backend(model, dtc, H, "numpy", "cpu", min_time=3.0)
@@ -261,13 +261,19 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
             diff = 0.0 if be == "numpy" else agreement(model, dtc, H, be, dev, n=256 if H <= 8 else 16)
             row = dict(H=H, backend=be, device=dev, steps_per_s=sps, bytes_per_step=nb, gbs=sps * nb / 1e9,
                        frac_copy=sps * nb / bw, speedup=sps / ref, diff=diff)
+            staged = "-"
             if be == "warp":
                 row["threads"] = it._b.block_dim
                 row["schedule"] = getattr(it._b, "schedule", None)
                 row["tune_us"] = {k: 1e6 * t for k, t in getattr(it._b, "tune_times", {}).items()}
+                if row["schedule"] == "flow":  # a block of BLOCK steps a launch, the node blocks staged once
+                    from flexwheel.kernels.integrator import BLOCK
+
+                    row["frac_copy_staged"] = sps * it._tab.bytes_per_step(staged=BLOCK) / bw
+                    staged = f"{100 * row['frac_copy_staged']:.0f} %"
             rows.append(row)
             lines.append(f"| {H} | {be} | {dev} | {sps:,.0f} | {nb / 1e6:.1f} | {row['gbs']:.0f} | "
-                         f"{100 * row['frac_copy']:.0f} % | {row['speedup']:,.0f} | {diff:.1e} |")
+                         f"{100 * row['frac_copy']:.0f} % | {staged} | {row['speedup']:,.0f} | {diff:.1e} |")
             print(lines[-1], flush=True)
     tuned = [f"H = {r['H']}: {r['schedule']}, {r['threads']}" for r in rows if "threads" in r]
     if tuned:

@@ -437,14 +437,15 @@ class StepTables:
     def n_contacts(self) -> int:
         return self.load_table.shape[2]
 
-    def bytes_per_step(self) -> int:
+    def bytes_per_step(self, staged: int = 1) -> int:
         """Fewest bytes one step must move: the structural non-zeros of A, C, S once in node blocks
         (``node_blocks``: 12 float64 and one int32 column a block, int32 block pointers), the state uh and v
-        read and written once, node masses, class and load indices."""
+        read and written once, node masses, class and load indices. staged = n: the node blocks' values and
+        columns read once every n steps (``warp_backend.flow_kernel`` keeps them in shared memory for a launch)."""
         N = self.n_nodes
-        blocks = len(node_blocks(self)[1]) * (4 + 8 * len(BLOCK_ENTRIES)) + 4 * (N + 1)
+        blocks = len(node_blocks(self)[1]) * (4 + 8 * len(BLOCK_ENTRIES))
         state = 4 * 3 * N * self.nh * 2 * 8
-        return int(blocks + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
+        return int(blocks / staged + 4 * (N + 1) + state + self.mass.nbytes + self.cls.nbytes + self.load_index.nbytes)
 
 
 def step_tables(inp: KernelInputs, harmonics, omega: float, frame: str, dt: float, alpha: float, beta: float):

@@ -293,7 +293,8 @@ def test_hilbert_curve_walks_unit_steps():
 
 def test_bytes_per_step_are_the_arrays_the_step_streams(vmodel, omega):
     """The counted bytes of a step equal the sizes of the node-block arrays read once, the state read and
-    written once, and the per-node mass, class and load-index arrays (int32 indices, float64 values)."""
+    written once, and the per-node mass, class and load-index arrays (int32 indices, float64 values); with the
+    node blocks' values and columns staged for n steps, 1/n of them."""
     from flexwheel.kernels.operators import NodeTables
 
     tab = make_integrator(vmodel, omega, H)._tab
@@ -303,6 +304,7 @@ def test_bytes_per_step_are_the_arrays_the_step_streams(vmodel, omega):
               + nt.mass.nbytes + nt.cls.astype(np.int32).nbytes + nt.load_index.astype(np.int32).nbytes)
     assert nt.bval.shape[1] == 12 and nt.bval.dtype == np.float64
     assert tab.bytes_per_step() == expect
+    assert tab.bytes_per_step(staged=4) == int(expect - 0.75 * (nt.bcol.astype(np.int32).nbytes + nt.bval.nbytes))
 
 
 def test_split6_holds_the_node_tables(vmodel, omega):
