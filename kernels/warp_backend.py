@@ -518,9 +518,9 @@ class WarpBackend:
     # CUDA: how a block of steps runs, (schedule, threads a block): "graph", one launch a step replayed as a CUDA
     # graph, or "flow", the whole block in one launch of ``flow_kernel``. None = the fastest of CANDIDATES, timed on
     # this card at the first block (``_tune``). On the H100 (default wheelset, benchmarks/results/kernels_h100.md,
-    # eighth session) flow is 2-9 % faster than graphs (no launch gaps, no tail of a wave) at 512 threads a block at
-    # H = 8 (at 128 it is 6 % slower: the grid fills 0.77 of the card, and a block's waits are not hidden) and at
-    # 128 at H = 16 and 32. At 128 registers a thread (sm_90) an SM holds 16 warps in any of them.
+    # ninth session) flow with its tile is 27 / 26 / 61 % faster than graphs at H = 8 / 16 / 32 (no launch gaps, no
+    # tail of a wave, the node blocks read from shared memory), at 256 / 128 / 256 threads a block. At 128 registers
+    # a thread (sm_90) an SM holds 16 warps in any of them; the tile (32 KB a block) allows 7 blocks an SM.
     schedule: str | None = None
     threads: int | None = None
     CANDIDATES = (("graph", 32), ("graph", 64), ("graph", 96), ("graph", 128), ("flow", 64), ("flow", 96),
