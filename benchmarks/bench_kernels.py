@@ -149,7 +149,7 @@ PATCHES = {
                ("    __threadfence();\n    *((volatile int*)progress.data + g) = s;",
                 "    asm volatile(\"fence.acq_rel.gpu;\" ::: \"memory\");\n    *((volatile int*)progress.data + g) = s;")],
     "notile": NOTILE,
-    "tile192": [("TILE = 320", "TILE = 192"), ("vals[12 * 320]", "vals[12 * 192]"), ("cols[320]", "cols[192]")],
+    "tile192": [("TILE = 320", "TILE = 192")],
     "r168": [("@wp.kernel(grid_stride=False, cuda_max_registers=128)\ndef flow_kernel(",
               "@wp.kernel(grid_stride=False, cuda_max_registers=168)\ndef flow_kernel(")],
 }

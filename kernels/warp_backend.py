@@ -18,9 +18,9 @@ into a graph (wp.ScopedCapture) once per block length and starting buffer pair a
 block in one launch of ``flow_kernel``, every thread block resident, each waiting only for the thread blocks whose
 nodes its nodes couple to (``operators.flow_schedule``), so that there is neither a gap between launches nor the
 tail of a wave; a flow thread block owns the same items all the launch long, so it copies its nodes' blocks into
-a shared-memory tile once and reads them from there at every step. On the CPU one launch of a serial kernel runs the whole block (Warp runs CPU kernel threads
-serially anyway). Every thread flags a non-finite or overflowing value, so
-the per-block check reads one int. The energies are summed on the device too (``energy_kernel``).
+a shared-memory tile once and reads them from there at every step. On the CPU one launch of a serial kernel runs
+the whole block (Warp runs CPU kernel threads serially anyway). Every thread flags a non-finite or overflowing
+value, so the per-block check reads one int. The energies are summed on the device too (``energy_kernel``).
 """
 from __future__ import annotations
 
@@ -346,11 +346,11 @@ TILE_BYTES = TILE * (12 * 8 + 4)
 TILE_CPU = 1 << 16  # the same on the CPU (static arrays; a CPU launch is one thread block of one thread)
 
 
-@wp.func_native("""
+@wp.func_native(f"""
 #if defined(__CUDA_ARCH__)
-__shared__ double vals[12 * 320];
+__shared__ double vals[{12 * TILE}];
 #else
-static double vals[12 << 16];
+static double vals[{12 * TILE_CPU}];
 #endif
 if (store) vals[o] = y;
 return vals[o];
@@ -360,11 +360,11 @@ def tile_value(o: int, y: wp.float64, store: int) -> wp.float64:
     ...
 
 
-@wp.func_native("""
+@wp.func_native(f"""
 #if defined(__CUDA_ARCH__)
-__shared__ int cols[320];
+__shared__ int cols[{TILE}];
 #else
-static int cols[1 << 16];
+static int cols[{TILE_CPU}];
 #endif
 if (store) cols[o] = c;
 return cols[o];
