@@ -484,6 +484,23 @@ def test_warp_flow_kernel_in_one_thread_gives_the_reference_state(monkeypatch, v
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+@pytest.mark.parametrize("tb,regs,per_sm", [(128, 128, 4), (256, 128, 2), (64, 128, 7), (96, 128, 5), (32, 64, 7),
+                                            (128, 168, 3)])
+def test_warp_flow_blocks_the_card_holds(monkeypatch, tb, regs, per_sm):
+    """``WarpBackend.flow_blocks`` on an sm_90 card of 132 SMs: thread blocks an SM holds by its 64 K registers
+    (allocated 8 a thread), 64 warps, 32 blocks and 228 KB of shared memory (the 32 000 B tile and the 1 KB CUDA
+    keeps a block: 7 blocks), whichever binds first; counted by hand here."""
+    import types
+
+    import flexwheel.kernels.warp_backend as wb
+
+    monkeypatch.setattr(wb.wp, "get_cuda_kernel_properties", lambda kernel, device, block_dim: {"register_count": regs})
+    fake = types.SimpleNamespace(device=types.SimpleNamespace(arch=90, sm_count=132))
+    assert wb.TILE_BYTES == 32000
+    assert wb.WarpBackend.flow_blocks(fake, tb) == per_sm * 132
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 def test_warp_flow_tile_that_cannot_hold_a_thread_blocks_node_blocks(monkeypatch, vmodel, omega):
     """The flow kernel's tile must hold the node blocks of each thread block's first to last node
     (``WarpBackend.flow_fits``; here the CPU tile made smaller than the one thread block's 733): a set flow schedule
