@@ -103,6 +103,12 @@ class Integrator:
         self._steps = 0
         self.set_state(np.zeros((self.H + 1, 2, 3 * tab.n_nodes)), np.zeros((self.H + 1, 2, 3 * tab.n_nodes)))
 
+    @property
+    def launch(self) -> str | None:
+        """How the backend runs a block of steps on a GPU, once chosen (Warp CUDA: "flow, 256 threads a block"),
+        else None."""
+        return getattr(self._b, "launch", None)
+
     # -- time -------------------------------------------------------------------------------------
     @property
     def t(self) -> float:

@@ -637,6 +637,13 @@ class WarpBackend:
             self._advance_graph(m)
 
     @property
+    def launch(self) -> str | None:
+        """CUDA: the schedule and block size the blocks run with, once tuned or set (None on the CPU or before)."""
+        if self.device.is_cpu or self.schedule is None or self.threads is None:
+            return None
+        return f"{self.schedule}, {self.threads} threads a block"
+
+    @property
     def block_dim(self) -> int:
         """CUDA threads a block of the launches: the tuned or set ``threads``, else 128."""
         return self.threads or 128

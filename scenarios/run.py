@@ -321,6 +321,8 @@ class RunResult:
                  f"Omega = {s['omega_rad_s']:.2f} rad/s, {s['backend']}/{s['device']}",
                  f"  dt = {s['dt_s']:.3e} s (critical {s['dt_critical_s']:.3e} s), {s['steps']} steps to "
                  f"t = {s['t_end_s']:.4f} s, {s['samples']} samples, {s['mesh_frames']} mesh frames"]
+        if s.get("launch"):
+            lines.append(f"  GPU blocks of steps: {s['launch']}")
         if s.get("axis_cut_radii_m"):
             lines.append("  axis cut: " + ", ".join(f"h = {h}: r <= {r * 1e3:.1f} mm clamped"
                                                  for h, r in s["axis_cut_radii_m"].items()))
@@ -545,7 +547,8 @@ def _summary(out, scenario, model, omega, dt, integ, backend, device, steps, sam
                               "Qa_max_N": float(Qa[:, j].max()), "Qm_min_N": float(Qm[:, j].min()),
                               "Qm_max_N": float(Qm[:, j].max()), "Qm_mean_N": float(Qm[:, j].mean())})
     return {"n_dofs": model.n, "harmonics": scenario.harmonics, "frame": scenario.frame, "omega_rad_s": omega,
-            "backend": backend, "device": device, "dt_s": dt, "dt_critical_s": _dt_critical(integ),
+            "backend": backend, "device": device, "launch": integ.launch, "dt_s": dt,
+            "dt_critical_s": _dt_critical(integ),
             "axis_cut_radii_m": cut_radii, "steps": steps, "t_end_s": float(integ.t),
             "samples": samples, "mesh_frames": frames,
             "setup_s": setup_s, "stepping_s": stepping_s, "steps_per_s": steps / stepping_s if stepping_s > 0 else 0.0,

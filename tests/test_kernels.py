@@ -484,6 +484,23 @@ def test_warp_flow_kernel_in_one_thread_gives_the_reference_state(monkeypatch, v
 
 
 @pytest.mark.skipif(not _have("warp"), reason="warp not installed")
+def test_warp_launch_names_the_schedule_the_blocks_run_with(vmodel, omega):
+    """``Integrator.launch`` (in ``flexwheel simulate``'s summary): None on the CPU; on CUDA the schedule and block
+    size once tuned or set, None before."""
+    import types
+
+    import flexwheel.kernels.warp_backend as wb
+
+    it = make_integrator(vmodel, omega, H, backend="warp")
+    it.step(2, np.full((2, 2, 2), 1e5))
+    assert it.launch is None and make_integrator(vmodel, omega, H, backend="numpy").launch is None
+    fake = types.SimpleNamespace(device=types.SimpleNamespace(is_cpu=False), schedule="flow", threads=256)
+    assert wb.WarpBackend.launch.fget(fake) == "flow, 256 threads a block"
+    fake.threads = None
+    assert wb.WarpBackend.launch.fget(fake) is None
+
+
+@pytest.mark.skipif(not _have("warp"), reason="warp not installed")
 @pytest.mark.parametrize("tb,regs,per_sm", [(128, 128, 4), (256, 128, 2), (64, 128, 7), (96, 128, 5), (32, 64, 7),
                                             (128, 168, 3)])
 def test_warp_flow_blocks_the_card_holds(monkeypatch, tb, regs, per_sm):

@@ -459,6 +459,7 @@ def test_axis_cut_scenario(toy_path, tmp_path):
     r0 = run_scenario(base, out_dir=tmp_path / "uncut", progress=False)
     r1 = run_scenario(cut, out_dir=tmp_path / "cut", progress=False)
     assert r0.summary["axis_cut_radii_m"] == {}
+    assert r0.summary["launch"] is None and "GPU blocks" not in r0.table()  # a CPU run
     radii = r1.summary["axis_cut_radii_m"]
     assert set(radii) and all(int(h) > 4 for h in radii)
     assert r1.summary["dt_s"] > 1.3 * r0.summary["dt_s"]
