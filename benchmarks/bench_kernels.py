@@ -228,6 +228,8 @@ def use_taichi_launch(launch: str) -> None:
 
 def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | None, warp_threads: int | None = None,
         warp_variant: str = "product", taichi_launch: str = "graph") -> None:
+    from flexwheel.kernels.integrator import BLOCK
+
     model, dtc = load_model(mesh)
     if "warp" in backends:
         use_warp_variant(warp_variant, warp_threads)
@@ -267,8 +269,6 @@ def run(mesh: str, device: str, backends: list[str], Hs: list[int], out: str | N
                 row["schedule"] = getattr(it._b, "schedule", None)
                 row["tune_us"] = {k: 1e6 * t for k, t in getattr(it._b, "tune_times", {}).items()}
                 if row["schedule"] == "flow":  # a block of BLOCK steps a launch, the node blocks staged once
-                    from flexwheel.kernels.integrator import BLOCK
-
                     row["frac_copy_staged"] = sps * it._tab.bytes_per_step(staged=BLOCK) / bw
                     staged = f"{100 * row['frac_copy_staged']:.0f} %"
             rows.append(row)

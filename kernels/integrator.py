@@ -107,7 +107,7 @@ class Integrator:
     def launch(self) -> str | None:
         """How the backend runs a block of steps on a GPU, once chosen (Warp CUDA: "flow, 256 threads a block"),
         else None."""
-        return getattr(self._b, "launch", None)
+        return self._b.launch
 
     # -- time -------------------------------------------------------------------------------------
     @property

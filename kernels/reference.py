@@ -13,6 +13,8 @@ from .operators import StepTables
 
 
 class NumpyBackend:
+    launch = None  # how blocks run on a GPU (``Integrator.launch``): never, here
+
     def __init__(self, tab: StepTables):
         self.tab = tab
         self.mats = csr_mats(tab)

@@ -213,6 +213,8 @@ def _kernel(unroll):
 
 
 class TaichiBackend:
+    launch = None  # the schedule a GPU run chose (``Integrator.launch``): one ti.graph a block, nothing to choose
+
     def __init__(self, tab: StepTables, device: str):
         _init(device)
         self.tab = tab

@@ -702,9 +702,9 @@ class WarpBackend:
         dim = self.tab.n_nodes * self.tab.nh
         best = {}
         for schedule, tb in candidates:
-            if schedule == "flow" and not self.flow_fits(tb):  # its tile cannot hold a thread block's node blocks
-                continue
             if schedule == "flow":
+                if not self.flow_fits(tb):  # its tile cannot hold a thread block's node blocks
+                    continue
                 run = lambda tb=tb: self._flow_launch(steps, tb, bufs[0], bufs[1], flag)
             else:
                 with wp.ScopedCapture(device=self.device) as cap:
