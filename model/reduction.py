@@ -447,6 +447,7 @@ def reduce_wheelset(
     damping_frame: str = "lagrangian",
     cache=None,
     jobs: int | None = 1,
+    bases: dict | None = None,
 ) -> ReducedWheelset:
     """Reduce every harmonic of ``model`` (suspended; lumped to match the full time domain) at spin omega.
 
@@ -454,7 +455,9 @@ def reduce_wheelset(
     are kept (their static corrections join the basis); constant_loads: {h: [(name, W-space vector), ...]} of
     loads of constant amplitude (the axle boxes' preload, the centrifugal load) whose static responses join the
     basis of h; suspension_damping: C_f; alpha, beta: Rayleigh damping on the velocity of ``damping_frame``;
-    cache: ``cache_root``'s argument; jobs: worker processes for the eigen-solves (``modal.map_harmonics``)."""
+    cache: ``cache_root``'s argument; jobs: worker processes for the eigen-solves (``modal.map_harmonics``);
+    bases: {h: HarmonicBasis} to use instead of solving (another reduction's ``part.basis``, e.g. at another spin:
+    the operators at several spins on one basis share their coordinates z)."""
     if not (np.isfinite(fmax_hz) and fmax_hz > 0):
         raise AnalysisError(f"fmax_hz: expected a finite cut-off > 0 Hz, got {fmax_hz!r}")
     if damping_frame not in DAMPING_FRAMES:
@@ -480,7 +483,13 @@ def reduce_wheelset(
         rhs[h] = np.column_stack(cols)
     cuts = {h: float(fmax_hz + h * abs(omega) / TWO_PI) for h in hs}
     with threadpool_limits(1):  # small dense products: a threaded BLAS only waits on a shared machine
-        bases = map_harmonics(_basis_of, model, hs, cuts, rhs, cache, jobs=jobs)
+        if bases is not None:
+            missing = [h for h in hs if h not in bases]
+            if missing:
+                raise AnalysisError(f"bases: no basis given for harmonic(s) {missing}")
+            bases = [bases[h] for h in hs]
+        else:
+            bases = map_harmonics(_basis_of, model, hs, cuts, rhs, cache, jobs=jobs)
         parts = [
             reduce_harmonic(
                 model, b, omega, cvec, loads[b.h], gauge_points, suspension_damping, alpha, beta, damping_frame

@@ -303,3 +303,23 @@ def test_stress_stiffening_removes_the_rolling_divergence(undamped, omega):
         Ka = st.real_blocks(h, omega, "eulerian")[2]
         Kb = ref.real_blocks(h, omega, "eulerian", prestress=True)[2]
         assert abs(Ka - Kb).max() == 0.0
+
+
+def test_a_basis_built_at_one_spin_serves_another(damped, omega):
+    """The operators at 200 km/h on the basis built at 300 km/h (``bases=``: one set of coordinates z for a run at
+    changing speed) against direct solves of the real blocks at 200 km/h, damped (the suspension's dampers, alpha =
+    20 /s in the rotating frame): as accurate as a basis built at 200 km/h itself (its cut-off a little lower)."""
+    kw = dict(suspension_damping=damped.damping, alpha=20.0, damping_frame="lagrangian")
+    top = reduce(damped, omega, **kw)
+    slow = omega * 200.0 / 300.0
+    shared = reduce(damped, slow, bases={p.h: p.basis for p in top.parts}, **kw)
+    own = reduce(damped, slow, **kw)
+    ref, _ = direct(damped, slow, FREQS[:4], 20.0, 0.0, "lagrangian")
+    e_shared = relative(shared.receptance(FREQS[:4]), ref)
+    e_own = relative(own.receptance(FREQS[:4]), ref)
+    print("shared basis:", np.array2string(e_shared, precision=2), "own:", np.array2string(e_own, precision=2))
+    assert all(p.basis is top.parts[i].basis for i, p in enumerate(shared.parts))
+    assert (e_shared <= [1e-6, 1e-4, 1e-3, 5e-3]).all()
+    assert (e_shared <= 1.5 * e_own + 1e-9).all()
+    with pytest.raises(AnalysisError, match="bases"):
+        reduce(damped, slow, bases={0: top.parts[0].basis})
