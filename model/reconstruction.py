@@ -185,39 +185,56 @@ class BridgeTransfer:
         return self.beta1 * out
 
 
+def demodulate_at(angle, S1, S2) -> np.ndarray:
+    """d = e^{-i theta} (S1 - i S2), (n, n_bridges): the bridge signals with the wheel's angle theta (n,) taken out."""
+    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
+    return np.exp(-1j * np.asarray(angle, float))[:, None] * z
+
+
 def demodulate(t, S1, S2, omega: float, theta0: float = 0.0) -> np.ndarray:
-    """d = e^{-i (Omega t + theta0)} (S1 - i S2), (n, n_bridges): the bridge signals with the spin taken out."""
-    t = np.asarray(t, float)
-    return np.exp(-1j * (omega * t + theta0))[:, None] * (np.asarray(S1, float) - 1j * np.asarray(S2, float))
+    """``demodulate_at`` the angle Omega t + theta0 of a constant spin."""
+    return demodulate_at(omega * np.asarray(t, float) + theta0, S1, S2)
+
+
+def angle_scale_from_signal(S1, S2, angle, span: float = 0.05) -> tuple[float, complex]:
+    """(s, line): the factor s on the wheel's angle (n,) (a speed profile's; Omega t at constant speed)
+    that the bridges' own once-per-revolution line gives, and that line's complex sum.
+
+    The static load makes z = S1 - i S2 a strong line that follows the angle (e^{i(theta(t) + theta0)} T(0) Q0): s
+    maximises |sum_b sum_t h(t) z_b e^{-i s theta(t)}|^2 (h a Hann window, which keeps the other lines' sidelobes
+    off the peak) over s within 1 +- span, on a grid of 1/8 of the record's line spacing (2 pi / (8 theta_span)),
+    then by a bounded scalar search between the best point's neighbours. A speedometer's scale error (wheel wear,
+    calibration) is such a factor. theta0 follows from the line against the static transfer
+    (``scenarios.reconstruct.static_phase``)."""
+    angle = np.asarray(angle, float)
+    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
+    zw = np.hanning(len(angle))[:, None] * z  # the window keeps the other lines' sidelobes off the peak
+    sweep = angle[-1] - angle[0] + (angle[-1] - angle[-2])
+    if not sweep > 0:
+        raise AnalysisError("speed: the wheel does not turn over the record")
+    step = TWO_PI / sweep / 8.0
+    n = int(np.ceil(span / step))
+    grid = 1.0 + step * np.arange(-n, n + 1)
+
+    def power(ss):
+        return np.array([np.sum(np.abs(np.exp(-1j * sk * angle) @ zw) ** 2) for sk in ss])
+
+    p = power(grid)
+    i = int(np.clip(np.argmax(p), 1, len(grid) - 2))
+    opt = minimize_scalar(
+        lambda x: -power([x])[0] / p[i], bounds=(grid[i - 1], grid[i + 1]), method="bounded", options={"xatol": 1e-9}
+    )
+    best = float(opt.x)
+    line = np.exp(-1j * best * angle) @ z  # (n_bridges,)
+    return best, complex(np.sum(line))
 
 
 def spin_from_signal(t, S1, S2, omega_guess: float, span: float = 0.05) -> tuple[float, complex]:
-    """(Omega, line): the spin that the bridges' own once-per-revolution line gives, and that line's complex sum.
-
-    The static load makes z = S1 - i S2 a strong line at Omega (e^{i(Omega t + theta0)} T(0) Q0): Omega maximises
-    |sum_b sum_t h(t) z_b e^{-i w t}|^2 (h a Hann window, which keeps the other lines' sidelobes off the peak) over
-    w within +- span of the guess, on a grid of 1/8 of the record's line spacing, then by a bounded scalar search
-    between the best point's neighbours. theta0 follows from the line against the static transfer
-    (``scenarios.reconstruct.static_phase``)."""
+    """(Omega, line): the constant spin that the bridges' own once-per-revolution line gives
+    (``angle_scale_from_signal`` on the angle omega_guess t)."""
     t = np.asarray(t, float)
-    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
-    zw = np.hanning(len(t))[:, None] * z  # the window keeps the other lines' sidelobes off the peak
-    T = t[-1] - t[0] + (t[1] - t[0])
-    step = TWO_PI / T / 8.0
-    n = int(np.ceil(span * omega_guess / step))
-    w = omega_guess + step * np.arange(-n, n + 1)
-
-    def power(ws):
-        return np.array([np.sum(np.abs(np.exp(-1j * wk * t) @ zw) ** 2) for wk in ws])
-
-    p = power(w)
-    i = int(np.clip(np.argmax(p), 1, len(w) - 2))
-    opt = minimize_scalar(
-        lambda x: -power([x])[0] / p[i], bounds=(w[i - 1], w[i + 1]), method="bounded", options={"xatol": 1e-9 * w[i]}
-    )
-    best = float(opt.x)
-    line = np.exp(-1j * best * t) @ z  # (n_bridges,)
-    return float(best), complex(np.sum(line))
+    s, line = angle_scale_from_signal(S1, S2, omega_guess * t, span)
+    return float(omega_guess * s), line
 
 
 @dataclass
@@ -320,12 +337,14 @@ def deconvolve(
     theta0: float = 0.0,
     lam: float | None = None,
     spin: float | None = None,
+    angle=None,
 ) -> Deconvolution:
     """The contact forces from the bridge channels S1, S2 (n, n_bridges) sampled at the uniform times t (s).
 
     theta0: channel 1's angle at t = 0; spin: the Omega to demodulate with (default the transfer's; the
-    bridges' own, ``spin_from_signal``, where the speed is not known exactly); lam: Tikhonov lambda relative to the
-    transfer's largest singular value, None: chosen by GCV."""
+    bridges' own, ``spin_from_signal``, where the speed is not known exactly); angle: the wheel's angle at the
+    samples (n,) instead of theta0 + spin t (a speed that changes by a little; the transfer stays the one
+    speed's); lam: Tikhonov lambda relative to the transfer's largest singular value, None: chosen by GCV."""
     t = np.asarray(t, float)
     S1, S2 = np.atleast_2d(S1), np.atleast_2d(S2)
     N, nb = S1.shape
@@ -333,7 +352,10 @@ def deconvolve(
     if 2 * nb <= nc:
         raise AnalysisError(f"bridges: {nb} bridge(s) for {nc} contacts; give a bridge on each wheel")
     dt = float(t[1] - t[0])
-    d = demodulate(t, S1, S2, transfer.omega if spin is None else spin, theta0)
+    if angle is not None:
+        d = demodulate_at(angle, S1, S2)
+    else:
+        d = demodulate(t, S1, S2, transfer.omega if spin is None else spin, theta0)
     k, A, y = line_systems(d, dt, transfer, fmax_hz)
     U, s, Vh = np.linalg.svd(A, full_matrices=False)  # (K, 2nb, nc), (K, nc), (K, nc, nc)
     c = np.einsum("kai,ka->ki", np.conj(U), y)

@@ -36,7 +36,7 @@ import scipy.linalg as sla
 from threadpoolctl import threadpool_limits
 
 from .errors import AnalysisError
-from .reconstruction import BAND_SIGMAS, TransferSettings, demodulate, wheelset_for
+from .reconstruction import BAND_SIGMAS, TransferSettings, demodulate, demodulate_at, wheelset_for
 from .reduction import reduce_wheelset
 from .response import contact_force
 
@@ -61,8 +61,9 @@ class KalmanModel:
         return self.Phi.shape[0]
 
 
-def reduced_harmonic_1(model, settings: TransferSettings, omega: float, gauge_points, fmax_hz: float):
-    """``reduction.ReducedHarmonic`` of harmonic 1 of the wheelset the settings describe (its damping included)."""
+def reduced_harmonic_1(model, settings: TransferSettings, omega: float, gauge_points, fmax_hz: float, basis=None):
+    """``reduction.ReducedHarmonic`` of harmonic 1 of the wheelset the settings describe (its damping included);
+    ``basis``: another one's ``part.basis`` to share its coordinates (a model at several speeds)."""
     if settings.loss_factor:
         raise AnalysisError("loss_factor: the time-domain estimator takes Rayleigh damping only; give loss factor 0")
     ws = wheelset_for(model, settings, omega)
@@ -82,6 +83,7 @@ def reduced_harmonic_1(model, settings: TransferSettings, omega: float, gauge_po
         alpha=alpha,
         beta=beta,
         damping_frame="lagrangian",
+        bases=None if basis is None else {1: basis},
     )
     return red.parts[0]
 
@@ -120,17 +122,17 @@ def discretise(part, beta1: complex, dt: float) -> KalmanModel:
 @dataclass
 class KalmanEstimate:
     force: np.ndarray  # (n, n_c) N, the dynamic part plus the static force
-    std: np.ndarray  # (n_c,)
+    std: np.ndarray  # (n_c,) at one speed (the steady state), (n, n_c) at a changing speed
     q: float  # the random walk's increment intensity (N^2 / s)
     loglik: dict = field(default_factory=dict)
 
     @property
     def lower(self):
-        return self.force - BAND_SIGMAS * self.std[None, :]
+        return self.force - BAND_SIGMAS * np.atleast_2d(self.std)
 
     @property
     def upper(self):
-        return self.force + BAND_SIGMAS * self.std[None, :]
+        return self.force + BAND_SIGMAS * np.atleast_2d(self.std)
 
 
 def _scaled(km: KalmanModel, q: float, r2: float):
@@ -144,7 +146,13 @@ def _scaled(km: KalmanModel, q: float, r2: float):
     Ti = np.diag(1.0 / scale)
     Qs = Ti @ Qd @ Ti
     Qs = 0.5 * (Qs + Qs.T) + 1e-12 * np.eye(km.n_s)
-    return Ti @ km.Phi @ np.diag(scale), km.H @ np.diag(scale) / np.sqrt(r2), Qs, scale
+    Phs, Hs = _with_scale(km, scale, r2)
+    return Phs, Hs, Qs, scale
+
+
+def _with_scale(km: KalmanModel, scale: np.ndarray, r2: float):
+    """(Phi_s, H_s) of ``km`` on the scaled variables of ``scale``."""
+    return km.Phi * (scale[None, :] / scale[:, None]), km.H * scale[None, :] / np.sqrt(r2)
 
 
 def _forced(km: KalmanModel, q: float) -> np.ndarray:
@@ -188,13 +196,27 @@ class FilterRun:
     loglik: float
 
 
+def _update(Pp, Phi, H, Qs, gain: bool = True):
+    """One Riccati step on the scaled system (unit measurement noise): (K, S^-1, log det S, Pf, P_next, J), J the
+    smoother's gain Pf Phi' P_next^-1 (None unless ``gain``)."""
+    HP = H @ Pp
+    S = HP @ H.T + np.eye(H.shape[0])
+    Si = np.linalg.inv(S)
+    K = HP.T @ Si
+    Pf = Pp - K @ HP
+    Pf = 0.5 * (Pf + Pf.T)
+    W = Phi @ Pf
+    Pn = W @ Phi.T + Qs
+    J = sla.cho_solve(sla.cho_factor(Pn), W).T if gain else None
+    return K, Si, np.linalg.slogdet(S)[1], Pf, Pn, J
+
+
 def run_filter(Phs, Hs, Qs, y, skip: int) -> FilterRun:
     """The Kalman filter on the scaled system from an unknown start (covariance START_PRIOR I): the Riccati recursion
     over the whole record (or the first START_MAX_BYTES of smoother gains, the last gain after: a stop on a
     convergence test was not reproducible, the lightly damped modes' covariance creeping below any tolerance); the
     innovations' Gaussian log-likelihood after ``skip`` samples."""
     n, ns = len(y), Phs.shape[0]
-    m = Hs.shape[0]
     cap = max(1, int(START_MAX_BYTES // (8 * ns * ns)))
     sp_ = np.zeros((n, ns))
     sf = np.zeros((n, ns))
@@ -205,17 +227,9 @@ def run_filter(Phs, Hs, Qs, y, skip: int) -> FilterRun:
     for k in range(n):
         sp_[k] = s
         if not steady:
-            S = Hs @ Pp @ Hs.T + np.eye(m)
-            Si = np.linalg.inv(S)
-            logdet = np.linalg.slogdet(S)[1]
-            K = Pp @ Hs.T @ Si
-            Pf = Pp - K @ Hs @ Pp
-            Pf = 0.5 * (Pf + Pf.T)
-            Pn = Phs @ Pf @ Phs.T + Qs
-            J = np.linalg.solve(Pn.T, (Pf @ Phs.T).T).T
+            K, Si, logdet, Pf, Pp, J = _update(Pp, Phs, Hs, Qs)
             gains.append(J)
             steady = len(gains) >= cap
-            Pp = Pn
         e = y[k] - Hs @ s
         if k >= skip:
             ll -= 0.5 * (e @ Si @ e + logdet)
@@ -233,32 +247,225 @@ def smooth(run: FilterRun) -> np.ndarray:
     return ss
 
 
+# -- a changing speed -----------------------------------------------------------------------------------------
+SPIN_STEP = 0.02  # the largest spacing of the model's spins, relative to the top spin
+
+
+@dataclass
+class VaryingKalman:
+    """The discrete system at a grid of spins on one basis (the coordinates z alike at every spin), and where each
+    step's midpoint and each sample fall on the grid: the step k -> k+1 takes Phi at the spin of t_k + dt / 2, the
+    sample k the measurement rows at the spin of t_k, each interpolated linearly between the grid's spins."""
+
+    models: list  # KalmanModel at each spin
+    spins: np.ndarray  # (n_nodes,) rad/s, increasing
+    step_at: tuple  # (node (n,), weight (n,))
+    sample_at: tuple
+
+    @property
+    def n_z(self) -> int:
+        return self.models[0].n_z
+
+    @property
+    def n_c(self) -> int:
+        return self.models[0].n_c
+
+    @property
+    def n_s(self) -> int:
+        return self.models[0].n_s
+
+    @property
+    def dt(self) -> float:
+        return self.models[0].dt
+
+    @property
+    def reference(self) -> KalmanModel:
+        """The model at the grid's middle spin (the scaling of the states)."""
+        return self.models[len(self.models) // 2]
+
+
+def spin_grid(lo: float, hi: float, step: float = SPIN_STEP) -> np.ndarray:
+    """Spins from lo to hi (rad/s) no further apart than ``step`` times hi (one spin where lo == hi)."""
+    if hi <= lo:
+        return np.array([float(hi)])
+    n = max(1, int(np.ceil((hi - lo) / (step * hi))))
+    return np.linspace(lo, hi, n + 1)
+
+
+def grid_weights(spins: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(node, weight): omega = (1 - w) spins[node] + w spins[node + 1] (node 0, weight 0 on a one-spin grid)."""
+    omega = np.asarray(omega, float)
+    if len(spins) == 1:
+        return np.zeros(len(omega), int), np.zeros(len(omega))
+    j = np.clip(np.searchsorted(spins, omega, side="right") - 1, 0, len(spins) - 2)
+    w = np.clip((omega - spins[j]) / (spins[j + 1] - spins[j]), 0.0, 1.0)
+    return j, w
+
+
+def varying_kalman(model, settings, profile, t, gauge_points, fmax_hz: float, beta1: complex) -> VaryingKalman:
+    """The discrete models over the spins of ``profile`` (``speed_profile.SpeedProfile``) at the samples t (uniform):
+    harmonic 1 reduced on the basis of the top spin (its cut-off fmax_hz + Omega_max / 2 pi), then at each grid
+    spin (``spin_grid``) on that basis, each discretised over a sample."""
+    t = np.asarray(t, float)
+    dt = float(t[1] - t[0])
+    at_samples = profile.spin(t)
+    at_steps = profile.spin(t + 0.5 * dt)
+    spins = spin_grid(float(min(at_samples.min(), at_steps.min())), float(max(at_samples.max(), at_steps.max())))
+    if spins[0] <= 0:
+        raise AnalysisError("speed: the wheel must turn throughout the record (a speed > 0 km/h)")
+    top = reduced_harmonic_1(model, settings, float(spins[-1]), gauge_points, fmax_hz)
+    parts = [reduced_harmonic_1(model, settings, float(w), gauge_points, fmax_hz, top.basis) for w in spins[:-1]]
+    models = [discretise(p, beta1, dt) for p in parts + [top]]
+    return VaryingKalman(models, spins, grid_weights(spins, at_steps), grid_weights(spins, at_samples))
+
+
+@dataclass
+class ScaledVarying:
+    """The scaled system at every grid spin (``_with_scale`` with one scale), interpolated per step and sample."""
+
+    Phis: np.ndarray  # (n_nodes, ns, ns)
+    Hs: np.ndarray  # (n_nodes, m, ns)
+    Qs: np.ndarray
+    step_at: tuple
+    sample_at: tuple
+
+    @staticmethod
+    def _blend(stack, at, k):
+        j, w = int(at[0][k]), float(at[1][k])
+        return stack[j] if w == 0.0 else (1.0 - w) * stack[j] + w * stack[j + 1]
+
+    def phi(self, k: int) -> np.ndarray:
+        return self._blend(self.Phis, self.step_at, k)
+
+    def h(self, k: int) -> np.ndarray:
+        return self._blend(self.Hs, self.sample_at, k)
+
+
+def scaled_varying(vk: VaryingKalman, q: float, r2: float) -> tuple[ScaledVarying, np.ndarray]:
+    """(system, scale): every grid model on the reference model's scaled variables (``_scaled``)."""
+    _, _, Qs, scale = _scaled(vk.reference, q, r2)
+    pairs = [_with_scale(km, scale, r2) for km in vk.models]
+    Phis = np.stack([p[0] for p in pairs])
+    Hs = np.stack([p[1] for p in pairs])
+    return ScaledVarying(Phis, Hs, Qs, vk.step_at, vk.sample_at), scale
+
+
+@dataclass
+class VaryingRun:
+    """The filter over a record at a changing speed: predicted and filtered states, the predicted covariance at
+    the checkpoints (every ``every`` steps, from which the smoother recomputes the gains)."""
+
+    sp: np.ndarray
+    sf: np.ndarray
+    checkpoints: list
+    every: int
+    loglik: float
+
+
+def run_filter_varying(sys: ScaledVarying, y, skip: int, every: int | None = None) -> VaryingRun:
+    """The Kalman filter with the model of each step (``run_filter``'s recursion, no steady state); the predicted
+    covariance kept every ``every`` steps (default: START_MAX_BYTES of the smoother's recomputed segment)."""
+    n, ns = len(y), sys.Phis.shape[1]
+    every = every or max(1, int(START_MAX_BYTES // (3 * 8 * ns * ns)))
+    sp_ = np.zeros((n, ns))
+    sf = np.zeros((n, ns))
+    s = np.zeros(ns)
+    Pp = START_PRIOR * np.eye(ns)
+    checkpoints, ll = [], 0.0
+    for k in range(n):
+        if k % every == 0:
+            checkpoints.append(Pp)
+        sp_[k] = s
+        H = sys.h(k)
+        Phi = sys.phi(k)
+        K, Si, logdet, _, Pp, _ = _update(Pp, Phi, H, sys.Qs, gain=False)
+        e = y[k] - H @ s
+        if k >= skip:
+            ll -= 0.5 * (e @ Si @ e + logdet)
+        sf[k] = s + K @ e
+        s = Phi @ sf[k]
+    return VaryingRun(sp_, sf, checkpoints, every, float(ll))
+
+
+def smooth_varying(run: VaryingRun, sys: ScaledVarying, rows: slice) -> tuple[np.ndarray, np.ndarray]:
+    """(smoothed states (n, ns), std of the states ``rows`` (n, len)): Rauch-Tung-Striebel with each step's gain,
+    recomputed segment by segment from the checkpoints, and the smoothed covariance P_s,k = P_f,k + J_k (P_s,k+1 -
+    P_k+1) J_k' along."""
+    n = len(run.sf)
+    ss = run.sf.copy()
+    std = np.zeros((n, rows.stop - rows.start))
+    Ps = None
+    for c in range(len(run.checkpoints) - 1, -1, -1):
+        k0, k1 = c * run.every, min((c + 1) * run.every, n)
+        Pp = run.checkpoints[c]
+        seg = []
+        for k in range(k0, k1):
+            _, _, _, Pf, Pn, J = _update(Pp, sys.phi(k), sys.h(k), sys.Qs)
+            seg.append((Pf, Pn, J))
+            Pp = Pn
+        for k in range(k1 - 1, k0 - 1, -1):
+            Pf, Pn, J = seg[k - k0]
+            if k == n - 1:
+                Ps = Pf
+            else:
+                ss[k] = run.sf[k] + J @ (ss[k + 1] - run.sp[k + 1])
+                Ps = Pf + J @ (Ps - Pn) @ J.T
+            std[k] = np.sqrt(np.clip(np.diag(Ps)[rows], 0.0, None))
+    return ss, std
+
+
 def kalman_estimate(
-    t, S1, S2, km: KalmanModel, beta1: complex, spin: float, theta0: float, sigma_channel: float, static_force, q_ref
+    t,
+    S1,
+    S2,
+    km,
+    beta1: complex,
+    spin: float,
+    theta0: float,
+    sigma_channel: float,
+    static_force,
+    q_ref,
+    angle=None,
 ) -> KalmanEstimate:
-    """The forces from the channels by the filter and smoother (module docstring); one BLAS thread (small dense
-    products: a threaded BLAS only waits on a shared machine)."""
+    """The forces from the channels by the filter and smoother (module docstring); ``km`` a ``KalmanModel`` (one
+    speed: demodulated at spin t + theta0) or a ``VaryingKalman`` (a changing speed: demodulated at ``angle`` (n,),
+    the wheel's angle at the samples). One BLAS thread (small dense products: a threaded BLAS only waits on a
+    shared machine)."""
+    if isinstance(km, VaryingKalman):
+        if angle is None:
+            raise AnalysisError("angle: a model at a changing speed needs the wheel's angle at the samples")
+        d = demodulate_at(angle, S1, S2)
+    else:
+        d = demodulate(t, S1, S2, spin, theta0)
     with threadpool_limits(1):
-        return _estimate(t, S1, S2, km, spin, theta0, sigma_channel, static_force, q_ref)
+        return _estimate(d, km, sigma_channel, static_force, q_ref)
 
 
-def _estimate(t, S1, S2, km, spin, theta0, sigma_channel, static_force, q_ref) -> KalmanEstimate:
-    d = demodulate(t, S1, S2, spin, theta0)
+def _estimate(d, km, sigma_channel, static_force, q_ref) -> KalmanEstimate:
     d = d - d.mean(axis=0)
     y = np.concatenate([d.real, d.imag], axis=1) / sigma_channel
-    skip = min(len(t) // 10, 200)
+    skip = min(len(d) // 10, 200)
+    varying = isinstance(km, VaryingKalman)
     best, lls = None, {}
     for f in Q_FACTORS:
-        Phs, Hs, Qs, scale = _scaled(km, f * q_ref, sigma_channel**2)
-        run = run_filter(Phs, Hs, Qs, y, skip)
+        if varying:
+            sys, scale = scaled_varying(km, f * q_ref, sigma_channel**2)
+            run = run_filter_varying(sys, y, skip)
+        else:
+            Phs, Hs, Qs, scale = _scaled(km, f * q_ref, sigma_channel**2)
+            sys, run = None, run_filter(Phs, Hs, Qs, y, skip)
         lls[float(f)] = run.loglik
         if best is None or run.loglik > lls[best[0]]:
-            best = (float(f), run, scale)
-    f, run, scale = best
-    ss = smooth(run)
-    Ps = _smoothed_covariance(run.P, run.Pf, run.J)
+            best = (float(f), run, scale, sys)
+    f, run, scale, sys = best
     qi = slice(2 * km.n_z, 2 * km.n_z + km.n_c)
+    if varying:
+        ss, std = smooth_varying(run, sys, qi)
+        std = std * scale[qi][None, :]
+    else:
+        ss = smooth(run)
+        Ps = _smoothed_covariance(run.P, run.Pf, run.J)
+        std = np.sqrt(np.clip(np.diag(Ps)[qi], 0.0, None)) * scale[qi]
     held = ss[:, qi] * scale[qi]
     dyn = half_sample_back(held)
-    std = np.sqrt(np.clip(np.diag(Ps)[qi], 0.0, None)) * scale[qi]
     return KalmanEstimate(dyn + np.asarray(static_force)[None, :], std, f * q_ref, lls)

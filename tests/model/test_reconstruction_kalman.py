@@ -97,3 +97,60 @@ def test_tones_recovered(setup):
                 assert ratio == pytest.approx(1.0, abs=0.04), (c, f)
             else:
                 assert 0.5 < ratio < 0.95, (c, f, ratio)
+
+
+def test_changing_speed_path_at_one_speed_is_the_constant_one(setup):
+    """The filter and smoother for a changing speed (each step's model, the smoother's gains recomputed from
+    checkpoints every 37 steps, the smoothed covariance run backwards) at a constant speed (a one-spin grid)
+    against the constant path (its gains kept; the steady state after): the same likelihood and smoothed force to
+    1e-9 on a record shorter than the constant path's stored gains, the time-varying band at mid-record within 2 %
+    of the steady one, and the checkpointed smoother equal to one holding every gain."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):  # small dense products (as kalman_estimate runs them)
+        _one_speed_paths(*setup)
+
+
+def _one_speed_paths(model, tr, part):
+    from flexwheel.model.reconstruction import demodulate
+    from flexwheel.model.reconstruction_kalman import (
+        VaryingKalman,
+        _scaled,
+        _smoothed_covariance,
+        grid_weights,
+        run_filter,
+        run_filter_varying,
+        scaled_varying,
+        smooth,
+        smooth_varying,
+    )
+
+    n = 500
+    t = np.arange(n) / FS
+    S1, S2 = synthetic(model, TONES0, TONES1, t)
+    rng = np.random.default_rng(1)
+    sig = 0.005 * np.sqrt(np.mean(S1**2))
+    S1, S2 = S1 + sig * rng.standard_normal(S1.shape), S2 + sig * rng.standard_normal(S2.shape)
+    km = discretise(part, tr.beta1, 1.0 / FS)
+    spins = np.array([OMEGA])
+    at = grid_weights(spins, np.full(n, OMEGA))
+    vk = VaryingKalman([km], spins, at, at)
+    d = demodulate(t, S1, S2, OMEGA, 0.0)
+    d = d - d.mean(axis=0)
+    y = np.concatenate([d.real, d.imag], axis=1) / sig
+    q = 4e9
+    qi = slice(2 * km.n_z, 2 * km.n_z + 2)
+    Phs, Hs, Qs, scale = _scaled(km, q, sig**2)
+    one = run_filter(Phs, Hs, Qs, y, 50)
+    ss1 = smooth(one)
+    std1 = np.sqrt(np.diag(_smoothed_covariance(one.P, one.Pf, one.J))[qi])
+    sysv, scale2 = scaled_varying(vk, q, sig**2)
+    np.testing.assert_array_equal(scale, scale2)
+    two = run_filter_varying(sysv, y, 50, every=37)
+    assert two.loglik == pytest.approx(one.loglik, rel=1e-12)
+    ss2, std2 = smooth_varying(two, sysv, qi)
+    assert np.abs(ss1[:, qi] - ss2[:, qi]).max() < 1e-9 * np.abs(ss1[:, qi]).max()
+    np.testing.assert_allclose(std2[n // 2], std1, rtol=0.02)
+    ss3, std3 = smooth_varying(run_filter_varying(sysv, y, 50, every=n), sysv, qi)
+    assert np.abs(ss2 - ss3).max() < 1e-10 * np.abs(ss3).max()
+    assert np.abs(std2 - std3).max() < 1e-10 * np.abs(std3).max()
