@@ -46,7 +46,9 @@ signs, harmonic 1 filled, the others zero), one bridge a wheel at the geometry's
 
 from __future__ import annotations
 
+import bisect
 import json
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -470,9 +472,7 @@ def _integrate(table: OperatorTable, profile: SpeedProfile, force: ForceSignal, 
     from scipy.integrate import solve_ivp
 
     nz = table.n_z
-    KC = np.concatenate([table.K, table.C], axis=2)  # (m, nz, 2 nz): K z + C z' = KC [z; z']
-    B = table.B
-    single = len(table.spins) == 1
+    L = np.concatenate([-table.K, -table.C, table.B], axis=2)  # (m, nz, 2 nz + nc): z'' = L [z; z'; q]
     # tolerances: the static deflection of the dynamic force's whole amplitude, and its rate at the top frequency
     amp = np.abs(force.amplitude).sum(axis=1)
     zq = max(float(np.abs(np.linalg.solve(table.K[j], table.B[j]) @ amp).max()) for j in (0, -1))
@@ -481,20 +481,55 @@ def _integrate(table: OperatorTable, profile: SpeedProfile, force: ForceSignal, 
     atol = np.concatenate([np.full(nz, rtol * zq), np.full(nz, rtol * zq * wq)])
     if not force.amplitude.any():  # a static force: the dynamic part is zero
         return np.zeros((len(t), nz)), 0
+    nc, m = force.amplitude.shape
+    w_f, p_f = TWO_PI * force.freq_hz.ravel(), force.phase.ravel()
+    A_f = np.zeros((nc, nc * m))  # q = A_f cos(w_f t + p_f)
+    for c in range(nc):
+        A_f[c, c * m : (c + 1) * m] = force.amplitude[c]
+    merged = nc * m <= 2 * nz  # few lines: B A_f joins the operator, one product a step
+    if merged:
+        L = np.concatenate([L[:, :, : 2 * nz], np.einsum("szc,cj->szj", L[:, :, 2 * nz :], A_f)], axis=2)
+    spin_of = _scalar_spin(profile)
+    s0 = float(table.spins[0])
+    ds = float(table.spins[1] - table.spins[0]) if len(table.spins) > 1 else 1.0
+    last = len(table.spins) - 2
+    u = np.zeros(L.shape[2])
 
     def rhs(tt, y):
-        q = force.dynamic(tt)
-        if single:
-            return np.concatenate([y[nz:], B[0] @ q - KC[0] @ y])
-        i, w = table.locate(profile.spin(tt))
-        i, w = int(i), float(w)
-        a = (1.0 - w) * (B[i] @ q - KC[i] @ y) + w * (B[i + 1] @ q - KC[i + 1] @ y)
+        u[: 2 * nz] = y
+        c = np.cos(w_f * tt + p_f)
+        u[2 * nz :] = c if merged else A_f @ c
+        if last < 0:
+            a = L[0] @ u
+        else:
+            x = (spin_of(tt) - s0) / ds
+            i = min(max(int(math.floor(x)), 0), last)
+            w = x - i
+            a = (1.0 - w) * (L[i] @ u) + w * (L[i + 1] @ u)
         return np.concatenate([y[nz:], a])
 
     sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(2 * nz), method="DOP853", t_eval=t, rtol=rtol, atol=atol)
     if not sol.success:
         raise AnalysisError(f"integration: solve_ivp stopped: {sol.message}")
     return sol.y[:nz].T, sol.nfev
+
+
+def _scalar_spin(profile: SpeedProfile):
+    """Omega(t) of the piecewise-linear profile for a scalar t, in Python floats (the integrator's inner loop)."""
+    ts = [float(x) for x in profile.times]
+    om = [float(v) / profile.rolling_radius for v in profile.speeds]
+    if len(ts) == 1:
+        return lambda t: om[0]
+
+    def spin(t):
+        if t <= ts[0]:
+            return om[0]
+        if t >= ts[-1]:
+            return om[-1]
+        k = bisect.bisect_right(ts, t) - 1
+        return om[k] + (om[k + 1] - om[k]) * (t - ts[k]) / (ts[k + 1] - ts[k])
+
+    return spin
 
 
 def _gauge_amplitudes(table, profile, force, t, z) -> np.ndarray:
