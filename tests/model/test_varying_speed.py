@@ -105,6 +105,30 @@ def test_constant_speed_tones_against_the_transfer(small):
     assert (amp < 1e-3).all() and (phase < 1e-3).all()
 
 
+def test_table_on_the_suspension_against_the_transfer(small):
+    """The default wheelset: suspended, pre-stressed at each speed, alpha = 2 /s on the rotating body, the dampers;
+    the table 180 - 200 km/h at the 8 kHz cut-off on the basis of 200 km/h. Its operators' frequency response at
+    both ends (the basis' own spin and the other end) against ``BridgeTransfer`` built at that speed, +-40, +-150,
+    +-700 Hz, both bridges and contacts: within 5e-3 of max |T| at each frequency (measured 2026-12-18 up to 3.8e-3
+    at -40 Hz, 1.4e-3 at -150 Hz, 8e-4 at 700 Hz: the reductions' difference); the static line (the body's damping
+    left out in both) within 1e-6 (measured 4e-7)."""
+    lo, hi = spin(small, 180.0), spin(small, 200.0)
+    table = operator_table(small, SUSPENDED, spin_grid(lo, hi), None, 8000.0, cache=False)
+    nu = 2 * np.pi * np.array([40.0, -40.0, 150.0, -150.0, 700.0, -700.0])
+    beta1 = bridge_layout(16).harmonic_factor(1)
+    for kmh in (180.0, 200.0):
+        tr = transfer(small, kmh, SUSPENDED)
+        T = tr(nu)
+        om = spin(small, kmh)
+        for j, n in enumerate(nu):
+            g = own_response(table, om, n)
+            err = np.abs(beta1 * (g[:, 0] - 1j * g[:, 1]) - T[j]).max() / np.abs(T[j]).max()
+            assert err < 5e-3, (kmh, n / 2 / np.pi, err)
+        g = table.at("static", om)
+        T0 = tr(np.array([0.0]))[0]
+        assert np.abs(beta1 * (g[:, 0] - 1j * g[:, 1]) - T0).max() < 1e-6 * np.abs(T0).max()
+
+
 _TABLES = {}
 
 
