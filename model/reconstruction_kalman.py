@@ -207,7 +207,7 @@ def _update(Pp, Phi, H, Qs, gain: bool = True):
     Pf = 0.5 * (Pf + Pf.T)
     W = Phi @ Pf
     Pn = W @ Phi.T + Qs
-    J = sla.cho_solve(sla.cho_factor(Pn), W).T if gain else None
+    J = np.linalg.solve(Pn, W).T if gain else None  # Pn is symmetric; round-off leaves it short of definite
     return K, Si, np.linalg.slogdet(S)[1], Pf, Pn, J
 
 

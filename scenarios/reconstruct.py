@@ -10,7 +10,11 @@ Inputs (``read_signals``):
   ..., optional ``Q_<c>`` true forces) or an HDF5 file with ``bridge/S1``, ``bridge/S2`` (n, n_bridges) and a ``time``
   dataset or a ``sample_rate_hz`` attribute. Bridge b sits on the wheel of contact b; the angle of channel 1's
   reference at t = 0 is not known and is taken from the static line (the phase of the demodulated mean against the
-  model's static transfer with equal static loads on both wheels).
+  model's static transfer with equal static loads on both wheels). A ``speed_kmh`` channel (CSV column or HDF5
+  dataset, one value a sample) gives the running speed against time: the wheel's angle is its integral (times the
+  factor the bridges' once-per-revolution line gives, ``angle_scale_from_signal``: a speedometer's scale error),
+  the Kalman method's model follows it (``reconstruction_kalman.varying_kalman``), and the deconvolution, which
+  takes one speed, refuses a speed that changes by more than DECONVOLUTION_SPEED_SPAN over the record.
 
 Every input is checked before the model is built: missing channels, bridge count, uniform sampling, a sample rate
 too low for the band (fs / 2 >= f_max + Omega / 2 pi: the channels carry the force's spectrum shifted by the spin),
@@ -32,16 +36,20 @@ from flexwheel.model.instrumentation import bridge_layout
 from flexwheel.model.reconstruction import (
     BridgeTransfer,
     TransferSettings,
+    angle_scale_from_signal,
     check_layout,
     deconvolve,
-    demodulate,
+    demodulate_at,
     spin_from_signal,
 )
 from flexwheel.model.reconstruction_result import ReconstructionResult
+from flexwheel.model.speed_profile import SpeedProfile
 from flexwheel.model.system import assemble_model
 from flexwheel.model.units import KMH, omega_from_speed
 
 SPEED_TOLERANCE = 0.05  # the largest relative difference between the given speed and a run's
+DECONVOLUTION_SPEED_SPAN = 0.01  # the deconvolution's largest change of speed over a record, relative to its mean
+VARYING_SPEED = 1e-3  # a speed channel that changes by more than this (relative) makes the Kalman model follow it
 MEASURED_H = 10  # harmonics a measured signal is taken to carry (the 16-gauge bridge passes h = 11 next)
 
 
@@ -59,6 +67,7 @@ class Signals:
     attrs: dict = field(default_factory=dict)
     scenario: dict | None = None
     theta0: float | None = 0.0  # channel 1's reference angle at t = 0; None: from the static line
+    speed_kmh: np.ndarray | None = None  # (n,) the running speed at the samples, where a channel gives it
 
     @property
     def fs(self) -> float:
@@ -133,7 +142,8 @@ def read_signals(path, sample_rate_hz: float | None = None) -> Signals:
             )
         n = _uniform(t, "time")
         Q = f["loads/Q"][:n] if "loads/Q" in f else None
-        return Signals(t[:n], S1[:n], S2[:n], str(p), "measured", Q, None, attrs, None, None)
+        speed = _speed_channel(f["speed_kmh"][:], len(S1), p) if "speed_kmh" in f else None
+        return Signals(t[:n], S1[:n], S2[:n], str(p), "measured", Q, None, attrs, None, None, _cut(speed, n))
 
 
 def _read_csv(p: Path, sample_rate_hz: float | None) -> Signals:
@@ -169,7 +179,21 @@ def _read_csv(p: Path, sample_rate_hz: float | None) -> Signals:
     Q = None
     if all(f"Q_{c}" in col for c in range(nb)):
         Q = np.column_stack([col[f"Q_{c}"] for c in range(nb)])[:n]
-    return Signals(t[:n], S1, S2, str(p), "measured", Q, None, {}, None, None)
+    speed = _speed_channel(col["speed_kmh"], len(data), p) if "speed_kmh" in col else None
+    return Signals(t[:n], S1, S2, str(p), "measured", Q, None, {}, None, None, _cut(speed, n))
+
+
+def _speed_channel(v, n: int, path) -> np.ndarray:
+    v = np.asarray(v, float)
+    if v.shape != (n,):
+        raise AnalysisError(f"speed_kmh: {path} has {v.shape} speed values for {n} samples (one a sample)")
+    if not np.all(np.isfinite(v)) or v.min() <= 0:
+        raise AnalysisError(f"speed_kmh: {path} has a speed that is not a finite value > 0 km/h")
+    return v
+
+
+def _cut(v, n):
+    return None if v is None else v[:n]
 
 
 def add_noise(sig: Signals, rms: float, seed: int = 0) -> None:
@@ -189,7 +213,7 @@ def add_noise(sig: Signals, rms: float, seed: int = 0) -> None:
 class ReconstructRequest:
     """What ``flexwheel reconstruct`` asks, in SI except the speed (km/h, as given)."""
 
-    speed_kmh: float
+    speed_kmh: float | None  # None: the signals' speed channel
     geometry: str | None = None
     mesh_size: float | None = None
     layout: int = 16
@@ -227,22 +251,47 @@ def _geometry(req: ReconstructRequest, sig: Signals):
     return geo
 
 
+def speed_of(req: ReconstructRequest, sig: Signals, geo) -> SpeedProfile:
+    """The running speed over the record (time from its first sample): the signals' speed channel (within
+    SPEED_TOLERANCE of --speed-kmh where both are given), else the speed given."""
+    R = geo.rolling_radius
+    if sig.speed_kmh is not None:
+        v = np.asarray(sig.speed_kmh, float)
+        if req.speed_kmh is not None and abs(req.speed_kmh - v.mean()) > SPEED_TOLERANCE * v.mean():
+            raise AnalysisError(
+                f"speed-kmh: {req.speed_kmh:g} km/h but the speed channel of {sig.source} has a mean of "
+                f"{v.mean():.6g} km/h (more than {100 * SPEED_TOLERANCE:g} % apart)"
+            )
+        return SpeedProfile(sig.t - sig.t[0], v * KMH, R)
+    if req.speed_kmh is None:
+        raise AnalysisError(f"speed-kmh: give the running speed ({sig.source} has no speed_kmh channel)")
+    return SpeedProfile.constant(req.speed_kmh * KMH, R)
+
+
 def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, list, object]:
     """(omega, gauge points, layout) after every check on the request against the signals and the geometry."""
     if req.method not in ("deconvolution", "kalman"):
         raise AnalysisError(f"method: expected deconvolution or kalman, got {req.method!r}")
-    if not (np.isfinite(req.speed_kmh) and req.speed_kmh > 0):
-        raise AnalysisError(f"speed-kmh: the deconvolution needs a running speed > 0 km/h, got {req.speed_kmh!r}")
+    if req.speed_kmh is not None and not (np.isfinite(req.speed_kmh) and req.speed_kmh > 0):
+        raise AnalysisError(f"speed-kmh: the reconstruction needs a running speed > 0 km/h, got {req.speed_kmh!r}")
     if not (np.isfinite(req.fmax_hz) and 0 < req.fmin_hz < req.fmax_hz):
         raise AnalysisError(f"fmax-hz: need 0 < fmin-hz < fmax-hz, got {req.fmin_hz:g} and {req.fmax_hz:g}")
     if geo.rolling_radius is None:
         raise AnalysisError("geometry: it has no rolling_radius to turn the speed into the spin")
-    omega = omega_from_speed(req.speed_kmh, geo.rolling_radius)
+    profile = speed_of(req, sig, geo)
+    v = profile.speed(sig.t - sig.t[0])
+    mean_kmh = float(np.mean(v)) / KMH
+    omega = omega_from_speed(mean_kmh, geo.rolling_radius)
+    if req.method == "deconvolution" and np.ptp(v) > DECONVOLUTION_SPEED_SPAN * np.mean(v):
+        raise AnalysisError(
+            f"speed_kmh: the speed changes from {v.min() / KMH:.4g} to {v.max() / KMH:.4g} km/h over the record; the "
+            f"deconvolution takes one speed (within {100 * DECONVOLUTION_SPEED_SPAN:g} %): use --method kalman"
+        )
     if "omega_rad_s" in sig.attrs:
         run_kmh = float(sig.attrs["omega_rad_s"]) * geo.rolling_radius / KMH
-        if abs(req.speed_kmh - run_kmh) > SPEED_TOLERANCE * run_kmh:
+        if abs(mean_kmh - run_kmh) > SPEED_TOLERANCE * run_kmh:
             raise AnalysisError(
-                f"speed-kmh: {req.speed_kmh:g} km/h but the run in {sig.source} is at {run_kmh:.6g} km/h "
+                f"speed-kmh: {mean_kmh:g} km/h but the run in {sig.source} is at {run_kmh:.6g} km/h "
                 f"(more than {100 * SPEED_TOLERANCE:g} % apart)"
             )
     layout = bridge_layout(req.layout)
@@ -258,11 +307,12 @@ def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, li
         raise AnalysisError(
             f"bridge/S1: {nb} bridge(s) in {sig.source} for the geometry's {nc} contacts; one bridge a wheel is needed"
         )
-    need = 2.0 * (req.fmax_hz + omega / (2 * np.pi))
+    top = float(v.max()) / geo.rolling_radius
+    need = 2.0 * (req.fmax_hz + top / (2 * np.pi))
     if sig.fs < need * (1 - 1e-9):
         raise AnalysisError(
-            f"sample_rate_hz: {sig.fs:.6g} Hz is too low for fmax {req.fmax_hz:g} Hz at {req.speed_kmh:g} km/h: the "
-            f"channels carry the force's spectrum shifted by the spin, {omega / (2 * np.pi):.4g} Hz; "
+            f"sample_rate_hz: {sig.fs:.6g} Hz is too low for fmax {req.fmax_hz:g} Hz at {v.max() / KMH:g} km/h: the "
+            f"channels carry the force's spectrum shifted by the spin, {top / (2 * np.pi):.4g} Hz; "
             f"need >= {need:.6g} Hz"
         )
     if sig.attrs.get("gauges") is not None and sig.kind == "simulate":
@@ -298,17 +348,20 @@ def settings_for(req: ReconstructRequest, sig: Signals) -> TransferSettings:
     )
 
 
-def static_phase(t, sig: Signals, transfer, omega: float) -> float:
-    """theta0 from the static line: d = e^{-i theta0} T(0) Q0 with equal static loads on both wheels."""
-    d0 = demodulate(t, sig.S1, sig.S2, omega, 0.0).mean(axis=0)
+def static_phase(sig: Signals, transfer, angle) -> float:
+    """theta0 from the static line: d = e^{-i theta0} T(0) Q0 with equal static loads on both wheels, d the
+    channels demodulated at the wheel's angle from 0 (n,)."""
+    d0 = demodulate_at(angle, sig.S1, sig.S2).mean(axis=0)
     T0 = transfer(np.array([0.0]))[0].sum(axis=1)
     return float(np.angle(np.sum(T0 * np.conj(d0))))
 
 
 def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
-    """Check, build the transfer at the speed, deconvolve, compare with the true force where known."""
+    """Check, build the transfer at the (mean) speed, deconvolve, for the Kalman method filter and smooth, compare
+    with the true force where known."""
     geo = _geometry(req, sig)
     omega, points, layout = check_request(req, sig, geo)
+    profile = speed_of(req, sig, geo)
     settings = settings_for(req, sig)
     settings.check()
     add_noise(sig, req.noise_rms, req.seed)
@@ -316,26 +369,44 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
     transfer = BridgeTransfer.build(model, omega, points, layout, req.fmax_hz, settings)
     notices = []
     t = sig.t - sig.t[0]
-    spin, _ = spin_from_signal(t, sig.S1, sig.S2, omega)
+    channel = sig.speed_kmh is not None
+    if channel:
+        scale, _ = angle_scale_from_signal(sig.S1, sig.S2, profile.angle(t))
+        profile = SpeedProfile(profile.times, profile.speeds * scale, profile.rolling_radius)
+        spin = omega * scale
+        notices.append(f"the speed channel times {scale:.6f} from the bridges' once-per-revolution line")
+    else:
+        spin, _ = spin_from_signal(t, sig.S1, sig.S2, omega)
+        notices.append(
+            f"spin from the bridges' once-per-revolution line: {spin:.6g} rad/s (model at {omega:.6g} rad/s)"
+        )
+    turned = profile.angle(t) if channel else spin * t
     if sig.theta0 is None:
-        phase0 = static_phase(t, sig, transfer, spin)
+        phase0 = static_phase(sig, transfer, turned)
         notices.append(f"channel 1's angle at the first sample from the static line: {np.degrees(phase0):.3f} deg")
     else:
         phase0 = sig.theta0 + spin * sig.t[0]
-    notices.append(f"spin from the bridges' once-per-revolution line: {spin:.6g} rad/s (model at {omega:.6g} rad/s)")
-    dec = deconvolve(t, sig.S1, sig.S2, transfer, req.fmax_hz, phase0, req.lam, spin=spin)
+    angle = phase0 + turned
+    dec = deconvolve(t, sig.S1, sig.S2, transfer, req.fmax_hz, lam=req.lam, angle=angle)
     force, lower, upper, valid = dec.force, dec.lower, dec.upper, dec.valid
     extra = {}
     if req.method == "kalman":
-        from flexwheel.model.reconstruction_kalman import discretise, kalman_estimate, reduced_harmonic_1
+        from flexwheel.model import reconstruction_kalman as rk
 
         # the condensed statics are accurate well below the cut-off: twice the deconvolution's (0.2 % to 1.9 kHz)
-        part = reduced_harmonic_1(model, settings, omega, points, 2.0 * transfer.f_cut_hz)
-        km = discretise(part, transfer.beta1, float(t[1] - t[0]))
+        fcut = 2.0 * transfer.f_cut_hz
+        v = profile.speed(t)
+        if channel and np.ptp(v) > VARYING_SPEED * np.mean(v):
+            km = rk.varying_kalman(model, settings, profile, t, points, fcut, transfer.beta1)
+            notices.append(f"the Kalman model follows the speed over {len(km.spins)} spins on one basis")
+        else:
+            km = rk.discretise(rk.reduced_harmonic_1(model, settings, spin, points, fcut), transfer.beta1, t[1] - t[0])
         inc = np.diff(dec.force[dec.valid], axis=0)
         q_ref = float(np.mean(inc**2)) / float(t[1] - t[0])
         static = np.fft.rfft(dec.force, axis=0)[0].real / len(t)
-        est = kalman_estimate(t, sig.S1, sig.S2, km, transfer.beta1, spin, phase0, dec.sigma_sample, static, q_ref)
+        est = rk.kalman_estimate(
+            t, sig.S1, sig.S2, km, transfer.beta1, spin, phase0, dec.sigma_sample, static, q_ref, angle=angle
+        )
         force, lower, upper = est.force, est.lower, est.upper
         valid = np.ones(len(t), bool)
         valid[: min(len(t) // 10, 200)] = False  # the filter's start-up (as in the likelihood)
@@ -351,6 +422,9 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
         "fmax_hz": req.fmax_hz,
         "omega_rad_s": omega,
         "spin_from_signal_rad_s": spin,
+        "speed_from": "channel" if channel else "given",
+        "speed_kmh_min": float(profile.speed(t).min()) / KMH,
+        "speed_kmh_max": float(profile.speed(t).max()) / KMH,
         "layout": req.layout,
         "lambda_rel": dec.lam,
         "lambda_rule": "given" if req.lam is not None else "GCV",
@@ -373,7 +447,7 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
         lower,
         upper,
         valid,
-        float(req.speed_kmh),
+        float(np.mean(profile.speed(t))) / KMH,
         req.method,
         info,
         sig.true_force,

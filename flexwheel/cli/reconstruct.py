@@ -12,11 +12,15 @@ def add_arguments(p) -> None:
     p.add_argument(
         "signals", metavar="SIGNALS", help="a flexwheel simulate results.h5, or measured channels (.csv/.h5)"
     )
-    p.add_argument("--speed-kmh", type=finite_float("speed-kmh"), required=True, help="running speed, km/h")
+    p.add_argument(
+        "--speed-kmh",
+        type=finite_float("speed-kmh"),
+        help="running speed, km/h (default: the signals' speed_kmh channel, which may change over the record)",
+    )
     add_geometry_argument(p)
     p.add_argument("--mesh-size", type=finite_float("mesh-size"), help="element size, m (default: the run's)")
     p.add_argument("--layout", type=int, default=16, help="gauges a bridge (default 16; must match the run's)")
-    p.add_argument("--method", default="deconvolution", help="deconvolution (default) or kalman (constant speed)")
+    p.add_argument("--method", default="deconvolution", help="deconvolution (default, one speed) or kalman")
     p.add_argument("--out", metavar="DIR", default="runs/reconstruction", help="output folder")
     p.add_argument("--fmax-hz", type=finite_float("fmax-hz"), default=2000.0, help="highest frequency, Hz (2000)")
     p.add_argument("--fmin-hz", type=finite_float("fmin-hz"), default=20.0, help="lowest error band, Hz (20)")
@@ -41,7 +45,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    check_speed(args.speed_kmh)
+    if args.speed_kmh is not None:
+        check_speed(args.speed_kmh)
     if args.noise_rms < 0:
         raise AnalysisError(f"noise-rms: must be >= 0, got {args.noise_rms:g}")
     if args.damping_scale < 0:
