@@ -365,21 +365,19 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
     settings = settings_for(req, sig)
     settings.check()
     add_noise(sig, req.noise_rms, req.seed)
-    model = assemble_model(geo)
-    transfer = BridgeTransfer.build(model, omega, points, layout, req.fmax_hz, settings)
     notices = []
     t = sig.t - sig.t[0]
     channel = sig.speed_kmh is not None
-    if channel:
+    if channel:  # the channel's scale error (a speedometer's) corrected for the angle and the model alike
         scale, _ = angle_scale_from_signal(sig.S1, sig.S2, profile.angle(t))
         profile = SpeedProfile(profile.times, profile.speeds * scale, profile.rolling_radius)
-        spin = omega * scale
+        omega = spin = omega * scale
         notices.append(f"the speed channel times {scale:.6f} from the bridges' once-per-revolution line")
-    else:
+    else:  # the given speed is the model's; the bridges' own spin demodulates
         spin, _ = spin_from_signal(t, sig.S1, sig.S2, omega)
-        notices.append(
-            f"spin from the bridges' once-per-revolution line: {spin:.6g} rad/s (model at {omega:.6g} rad/s)"
-        )
+        notices.append(f"spin from the bridges' once-per-revolution line: {spin:.6g} rad/s (model at {omega:.6g})")
+    model = assemble_model(geo)
+    transfer = BridgeTransfer.build(model, omega, points, layout, req.fmax_hz, settings)
     turned = profile.angle(t) if channel else spin * t
     if sig.theta0 is None:
         phase0 = static_phase(sig, transfer, turned)

@@ -108,6 +108,55 @@ def test_measured_csv_without_angle(run, tmp_path):
     assert len(s["contacts"]) == 2 and "qm_error_db" not in s["contacts"][0]  # a true force, no Qm in a CSV
 
 
+def channels_csv(run, path, speed_kmh=None) -> Path:
+    """The run's channels as a measured CSV (time, S1_b, S2_b), with a speed_kmh column where given (n,)."""
+    with h5py.File(run / "run" / "results.h5") as f:
+        t, S1, S2 = f["time"][:-1], f["bridge/S1"][:-1], f["bridge/S2"][:-1]
+    cols = [t, S1[:, 0], S2[:, 0], S1[:, 1], S2[:, 1]]
+    head = ["time", "S1_0", "S2_0", "S1_1", "S2_1"]
+    if speed_kmh is not None:
+        cols.append(np.broadcast_to(speed_kmh, t.shape))
+        head.append("speed_kmh")
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        w.writerows(np.column_stack(cols).tolist())
+    return path
+
+
+def test_a_constant_speed_channel_is_the_given_speed(run, tmp_path):
+    """A speed_kmh column of 200 km/h (the speed 0.3 % off, as a worn wheel's speedometer reads) in place of
+    --speed-kmh: the angle and the model's speed from the channel times the factor the once-per-revolution line
+    gives, against the spin from that line alone and the model at the given speed; the forces within 1e-3 of the
+    dynamic force's std (measured 1e-5; without the factor on the model's speed 1.4e-2)."""
+    args = ["--geometry", str(run / "small.toml"), "--support", "clamped", "--mass", "lumped"]
+    args += ["--loss-factor", "0", "--rayleigh", "10,2e-6"]
+    a = channels_csv(run, tmp_path / "a.csv")
+    b = channels_csv(run, tmp_path / "b.csv", speed_kmh=200.0 * 1.003)
+    assert main(["reconstruct", str(a), "--speed-kmh", "200", *args, "--out", str(tmp_path / "a")]) == 0
+    assert main(["reconstruct", str(b), *args, "--out", str(tmp_path / "b")]) == 0
+    with h5py.File(tmp_path / "a" / "reconstruction.h5") as fa, h5py.File(tmp_path / "b" / "reconstruction.h5") as fb:
+        v = fa["valid"][:]
+        Fa, Fb = fa["force"][:], fb["force"][:]
+        assert fb.attrs["speed_from"] == "channel" and fa.attrs["speed_from"] == "given"
+        assert fb.attrs["spin_from_signal_rad_s"] == pytest.approx(fa.attrs["spin_from_signal_rad_s"], rel=1e-7)
+        assert np.abs(Fa[v] - Fb[v]).max() < 1e-3 * np.std(Fa[v], axis=0).min()
+
+
+def ramp(run, tmp_path):
+    n = len(h5py.File(run / "run" / "results.h5")["time"]) - 1
+    return [str(channels_csv(run, tmp_path / "ramp.csv", np.linspace(200.0, 190.0, n)))]
+
+
+def zero_speed(run, tmp_path):
+    n = len(h5py.File(run / "run" / "results.h5")["time"]) - 1
+    return [str(channels_csv(run, tmp_path / "zero.csv", np.linspace(200.0, 0.0, n)))]
+
+
+def no_speed(run, tmp_path):
+    return [str(channels_csv(run, tmp_path / "none.csv"))]
+
+
 def missing_channel(run, tmp_path):
     p = tmp_path / "no_s2.h5"
     with h5py.File(run / "run" / "results.h5") as f, h5py.File(p, "w") as g:
@@ -146,13 +195,24 @@ def one_channel_csv(run, tmp_path):
         (None, ["--fmax-hz", "6000"], r"sample_rate_hz: .* too low for fmax 6000 Hz"),
         (None, ["--noise-rms", "-1"], r"noise-rms: must be >= 0"),
         (None, ["--rayleigh", "10"], r"rayleigh: expected ALPHA,BETA"),
+        (ramp, ["--speed-kmh"], r"speed_kmh: the speed changes from 190 to 200 km/h .* use --method kalman"),
+        (ramp, ["--speed-kmh", "250"], r"speed-kmh: 250 km/h but the speed channel of .* has a mean of 195 km/h"),
+        (zero_speed, ["--speed-kmh", "--method", "kalman"], r"speed_kmh: .* not a finite value > 0 km/h"),
+        (no_speed, ["--speed-kmh"], r"speed-kmh: give the running speed \(.*none.csv has no speed_kmh channel\)"),
     ],
 )
 def test_bad_input_one_line(run, tmp_path, capsys, make, extra, message):
     src = make(run, tmp_path) if make else [str(run / "run" / "results.h5")]
     args = ["reconstruct", *src, "--speed-kmh", "200", "--out", str(tmp_path / "o")]
-    if "--speed-kmh" in extra:
+    if "--speed-kmh" in extra:  # the case's own speed, or (the flag alone) none
         args = ["reconstruct", *src, "--out", str(tmp_path / "o")]
+        extra = (
+            [e for e in extra if e != "--speed-kmh"]
+            if extra[-1] == "--speed-kmh" or extra[1].startswith("-")
+            else extra
+        )
+    if make in (ramp, zero_speed, no_speed):
+        args += ["--geometry", str(run / "small.toml")]
     assert main(args + extra) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
