@@ -18,16 +18,21 @@ current spin Omega(t) (``OperatorTable``; its convergence in the spacing is test
 
 **Motion.** For the dynamic force q = Q - Q_static,
 
-    z'' + C(Omega(t)) z' + K(Omega(t)) z = B(Omega(t)) q(t),      z(0) = z'(0) = 0,
+    z'' + C(Omega(t)) z' + K(Omega(t)) z = B(Omega(t)) q(t),
 
 integrated by scipy's ``solve_ivp`` (DOP853, rtol 1e-10 by default, the samples by its dense output) from rest at
-the static state. Neglected: the terms of the angular acceleration. With theta(t) = int Omega, a material point's
-acceleration in the fixed-frame amplitudes gains Omega-dot J W (the Euler, tangential term) beside the
-gyroscopic 2 Omega J W' and the centrifugal Omega^2 terms that the operators at Omega(t) hold; against the stiffness
-it is Omega-dot / omega_mode^2: braking at 1 m/s^2 on an 0.43 m wheel gives Omega-dot = 2.3 rad/s^2, 6e-6 of the
-first flexible modes' omega^2 near 100 Hz (1.5e-3 of the suspension's bounce mode near 6 Hz, which the bridges
-hardly see). The static state follows the spin quasi-statically (its rate dz_s/dOmega Omega-dot is not an input
-to the dynamics): the same order.
+the static state (or, ``start="steady"``, on the steady vibration under the force at the starting spin: at a
+constant speed the record then holds no start transient).
+
+Neglected: the terms of the angular acceleration. With theta(t) = int Omega, a material point's acceleration in the
+fixed-frame amplitudes gains Omega-dot J W (the Euler, tangential term) beside the gyroscopic 2 Omega J W' and the
+centrifugal Omega^2 terms that the operators at Omega(t) hold; against the stiffness it is Omega-dot / omega_mode^2:
+braking at 1 m/s^2 on a 0.43 m wheel gives Omega-dot = 2.3 rad/s^2, 6e-6 of omega^2 of the first flexible modes
+near 100 Hz (9e-4 of the rigid modes on the suspension near 8 Hz, which the bridges hardly see). The static state
+follows the spin quasi-statically: its rate dz_s/dOmega Omega-dot is not an input to the dynamics (z_s moves by
+3e-5 of itself from 200 to 180 km/h on the test wheelset).
+
+Absolute tolerances: rtol times the largest coordinate's steady response amplitude under the force's lines.
 
 **Static part.** The strain of the static force is the reduced model's static response at the current spin; on the
 suspension the rotating body's damping is left out of it, as for the reconstruction's static line
@@ -67,6 +72,7 @@ KMH = 1.0 / 3.6
 PASSED_H = 10  # harmonics a bridge is checked against: the 16-gauge layout passes h = 11 next
 DEFAULT_SPIN_STEP = 2.0  # rad/s between the table's spins (test_grid_convergence)
 DEFAULT_RTOL = 1e-10
+STARTS = ("rest", "steady")
 
 
 # -- the force ------------------------------------------------------------------------------------------------
@@ -398,6 +404,7 @@ def simulate(
     theta0: float = 0.0,
     layout: int = 16,
     rtol: float = DEFAULT_RTOL,
+    start: str = "rest",
     table: OperatorTable | None = None,
     cache=None,
 ) -> VaryingSpeedRecord:
@@ -407,7 +414,10 @@ def simulate(
 
     fmax_hz: the reduction's cut-off (default twice the force's top frequency, at least 1 kHz); spin_step: the
     table's spin spacing (rad/s); theta0: the wheel's angle at t = 0 (channel 1's reference, rad); table: operators
-    built before (``operator_table``, e.g. shared by several records), which must cover the profile's spins."""
+    built before (``operator_table``, e.g. shared by several records), which must cover the profile's spins; start:
+    "rest" (the static state, the dynamic force switched on at t = 0) or "steady" (the steady vibration under the
+    force at the starting spin: at a constant speed the record is then the steady state throughout, with the
+    force's lines on k / T a periodic record)."""
     settings = settings or TransferSettings()
     settings.check()
     if fmax_hz is None:
@@ -415,6 +425,8 @@ def simulate(
     lo, hi = _check_record(model, profile, force, duration_s, sample_rate_hz, fmax_hz, settings)
     if not np.isfinite(theta0):
         raise AnalysisError(f"theta0: expected a finite angle (rad), got {theta0!r}")
+    if start not in STARTS:
+        raise AnalysisError(f"start: expected one of {', '.join(STARTS)}, got {start!r}")
     if not (np.isfinite(rtol) and 0 < rtol < 1e-3):
         raise AnalysisError(f"rtol: expected a relative tolerance in (0, 1e-3), got {rtol!r}")
     lay = bridge_layout(layout)
@@ -431,11 +443,11 @@ def simulate(
         raise AnalysisError("table: it was built for other settings than the record's")
     n = int(round(duration_s * sample_rate_hz))
     t = np.arange(n) / sample_rate_hz
-    start = time.perf_counter()
+    clock = time.perf_counter()
     with threadpool_limits(1):
-        z, nfev = _integrate(table, profile, force, t, rtol)
+        z, nfev = _integrate(table, profile, force, t, rtol, start)
         amps = _gauge_amplitudes(table, profile, force, t, z)
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - clock
     theta = profile.angle(t, theta0)
     S1, S2 = _channels(amps, theta, lay)
     return VaryingSpeedRecord(
@@ -463,24 +475,29 @@ def simulate(
             "integration_s": wall,
             "table_s": table.build_s,
             "rtol": rtol,
+            "start": start,
         },
     )
 
 
-def _integrate(table: OperatorTable, profile: SpeedProfile, force: ForceSignal, t: np.ndarray, rtol: float):
+def _integrate(table: OperatorTable, profile: SpeedProfile, force: ForceSignal, t: np.ndarray, rtol: float, start: str):
     """z at the samples (n, nz) of z'' + C z' + K z = B q from rest (module docstring), and the rhs evaluations."""
     from scipy.integrate import solve_ivp
 
     nz = table.n_z
     L = np.concatenate([-table.K, -table.C, table.B], axis=2)  # (m, nz, 2 nz + nc): z'' = L [z; z'; q]
-    # tolerances: the static deflection of the dynamic force's whole amplitude, and its rate at the top frequency
-    amp = np.abs(force.amplitude).sum(axis=1)
-    zq = max(float(np.abs(np.linalg.solve(table.K[j], table.B[j]) @ amp).max()) for j in (0, -1))
-    zq = zq if zq > 0 else 1.0
-    wq = TWO_PI * max(force.f_max_hz, 1.0)
-    atol = np.concatenate([np.full(nz, rtol * zq), np.full(nz, rtol * zq * wq)])
     if not force.amplitude.any():  # a static force: the dynamic part is zero
         return np.zeros((len(t), nz)), 0
+    # absolute tolerances: rtol times the largest coordinate's steady response amplitude summed over the force's
+    # lines (at both ends of the table), and its rate (measured: the signals within 1e-9 of their dynamic amplitude
+    # at rtol 1e-10; a tolerance per coordinate cost 2.5x the steps for 1e-12)
+    nu = TWO_PI * force.freq_hz.ravel()
+    zs = vs_ = 0.0
+    for j in (0, -1):
+        X = _line_responses(table, float(table.spins[j]), force)
+        zs = max(zs, float(np.abs(X).sum(axis=0).max()))
+        vs_ = max(vs_, float(np.abs(nu[:, None] * X).sum(axis=0).max()))
+    atol = rtol * np.concatenate([np.full(nz, zs), np.full(nz, vs_)])
     nc, m = force.amplitude.shape
     w_f, p_f = TWO_PI * force.freq_hz.ravel(), force.phase.ravel()
     A_f = np.zeros((nc, nc * m))  # q = A_f cos(w_f t + p_f)
@@ -508,10 +525,30 @@ def _integrate(table: OperatorTable, profile: SpeedProfile, force: ForceSignal, 
             a = (1.0 - w) * (L[i] @ u) + w * (L[i + 1] @ u)
         return np.concatenate([y[nz:], a])
 
-    sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(2 * nz), method="DOP853", t_eval=t, rtol=rtol, atol=atol)
+    y0 = np.zeros(2 * nz) if start == "rest" else steady_state(table, float(profile.spin(0.0)), force)
+    sol = solve_ivp(rhs, (0.0, float(t[-1])), y0, method="DOP853", t_eval=t, rtol=rtol, atol=atol)
     if not sol.success:
         raise AnalysisError(f"integration: solve_ivp stopped: {sol.message}")
     return sol.y[:nz].T, sol.nfev
+
+
+def _line_responses(table: OperatorTable, omega: float, force: ForceSignal) -> np.ndarray:
+    """(n_lines, nz) complex X of each line a cos(nu t + phi) of the dynamic force at the spin omega: z = Re[X
+    e^{i nu t}], X = (K + i nu C - nu^2)^-1 B_c a e^{i phi}."""
+    K, C, B = (table.at(k, omega) for k in ("K", "C", "B"))
+    nz = len(K)
+    nu = TWO_PI * force.freq_hz.ravel()
+    cols = np.repeat(np.arange(force.n_contacts), force.freq_hz.shape[1])
+    rhs = (B[:, cols] * (force.amplitude * np.exp(1j * force.phase)).ravel()).T
+    D = K[None] + 1j * nu[:, None, None] * C[None] - (nu * nu)[:, None, None] * np.eye(nz)[None]
+    return np.linalg.solve(D, rhs[..., None])[..., 0]
+
+
+def steady_state(table: OperatorTable, omega: float, force: ForceSignal) -> np.ndarray:
+    """[z; z'] at t = 0 of the steady vibration under the dynamic force at the spin omega (``_line_responses``)."""
+    X = _line_responses(table, omega, force)
+    nu = TWO_PI * force.freq_hz.ravel()
+    return np.concatenate([X.sum(axis=0).real, (1j * nu[:, None] * X).sum(axis=0).real])
 
 
 def _scalar_spin(profile: SpeedProfile):

@@ -129,6 +129,47 @@ def test_table_on_the_suspension_against_the_transfer(small):
         assert np.abs(beta1 * (g[:, 0] - 1j * g[:, 1]) - T0).max() < 1e-6 * np.abs(T0).max()
 
 
+def test_steady_start(small):
+    """``start="steady"`` on the lightly damped default wheelset (suspended, pre-stressed, alpha = 2 /s: the slowest
+    mode decays at 1.2 /s), 200 km/h, 150 and 700 Hz: the record is the lines from its first sample (fit residual
+    < 1e-7) at the record's own operators' response (1e-6); from rest the start transient stays (residual > 1e-3)."""
+    R = small.geometry.rolling_radius
+    force = ForceSignal.tones([1e5, 0.9e5], [[(3e3, 150.0, 0.4)], [(2e3, 700.0, -1.0)]])
+    const = SpeedProfile.constant(200 * KMH, R)
+    freqs = [150.0, -150.0, 700.0, -700.0, 0.0]
+    kw = dict(fmax_hz=4000.0, cache=False)
+    rec = simulate(small, const, force, 0.05, FS, SUSPENDED, start="steady", **kw)
+    coef, resid = lines(rec.t, rec.demodulated(), freqs)
+    assert resid < 1e-7
+    table = rec_table(rec, small)
+    for j, (c, a, ph) in enumerate([(0, 3e3, 0.4), (0, 3e3, -0.4), (1, 2e3, -1.0), (1, 2e3, 1.0)]):
+        g = own_response(table, spin(small, 200.0), 2 * np.pi * freqs[j])[:, :, c]
+        own = rec.beta1 * (g[:, 0] - 1j * g[:, 1]) * a / 2 * np.exp(1j * ph)
+        assert np.abs(coef[j] / own - 1).max() < 1e-6
+    rest = simulate(small, const, force, 0.05, FS, SUSPENDED, **kw)
+    assert lines(rest.t, rest.demodulated(), freqs)[1] > 1e-3
+
+
+def test_deconvolution_of_a_steady_record(small):
+    """The other direction: a periodic record (``start="steady"``, a random force on the lines of the 0.1 s record,
+    20 Hz - 1 kHz, both wheels) at constant speed on the default wheelset, deconvolved unregularised by
+    ``reconstruction.deconvolve`` with ``BridgeTransfer``: both forces within 3e-3 of their dynamic amplitude
+    (measured 2026-12-18: 1.3e-3 and 1.4e-3, the reductions' difference at the 8 kHz cut-off, up to 4e-3 of max |T|
+    near 40 Hz)."""
+    from flexwheel.model.reconstruction import deconvolve
+
+    R = small.geometry.rolling_radius
+    force = ForceSignal.random([1e5, 0.9e5], [2e3, 1.5e3], 20.0, 1000.0, 0.1, seed=2)
+    rec = simulate(
+        small, SpeedProfile.constant(200 * KMH, R), force, 0.1, FS, SUSPENDED, fmax_hz=8000.0, start="steady"
+    )
+    dec = deconvolve(rec.t, rec.S1, rec.S2, transfer(small, 200.0, SUSPENDED), 1000.0, lam=0.0)
+    dyn = np.abs(rec.Q - rec.Q.mean(axis=0)).max(axis=0)
+    err = np.abs(dec.force - rec.Q).max(axis=0) / dyn
+    print("deconvolution error / dynamic amplitude", err)
+    assert (err < 3e-3).all()
+
+
 _TABLES = {}
 
 
@@ -309,6 +350,7 @@ def test_file_read_back_and_bad_input(small, tmp_path):
         ("rayleigh", lambda: simulate(small, const, force, 0.05, FS, TransferSettings(rayleigh=(10.0, 2e-6)))),
         ("force freq_hz", lambda: ForceSignal.tones([1e5, 1e5], [[(1.0, -5.0, 0.0)], []])),
         ("spin_step", lambda: spin_grid(1.0, 2.0, 0.0)),
+        ("start", lambda: simulate(small, const, force, 0.05, FS, CLAMPED, start="moving")),
     ]
     for name, call in bad:
         with pytest.raises(AnalysisError, match=f"^{name}"):
