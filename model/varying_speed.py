@@ -47,6 +47,9 @@ signs, harmonic 1 filled, the others zero), one bridge a wheel at the geometry's
 
 ``write_h5`` writes the record as a measured file for ``flexwheel reconstruct`` (``scenarios.reconstruct
 .read_signals``), with the running speed as a channel.
+
+Not modelled: the harmonics the 16-gauge bridge passes above h = 10 (11, 13, ...), lateral forces, the track (the
+forces are prescribed), measurement noise (``flexwheel reconstruct --noise-rms`` adds it).
 """
 
 from __future__ import annotations
