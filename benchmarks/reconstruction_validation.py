@@ -20,7 +20,14 @@ With ``--wheelset default`` the runs are the embedded default scenario's (the sh
 0.05 m, H = 8, its damping (the suspension's only), track, contact, roughness and output rate) at each speed for
 --duration (0.5 s for the results file), stepped by the reduced-order path (``flexwheel simulate --reduced 6000``),
 reconstructed at 0 and 1 % noise (and ``--method kalman`` at 1 % with --kalman); they write the section "Default
-wheelset" of the results file and reconstruction_validation_default.json, keeping the rest of the file.
+wheelset" of the results file and reconstruction_validation_default.json, keeping the rest of the file. At
+200 km/h, 1 % noise, on the same run, the model used to reconstruct differs from the run's: another mesh (0.04 and
+0.06 m against the run's 0.05 m), the primary suspension's dampers x 0.5 and x 1.5 (the run's only damping; the
+request's damping_scale scales Rayleigh damping, which this run has none of), speed + 1 %, each by both methods
+with --kalman, and by the deconvolution a loss factor of 1e-3 on the rotating body (the default for a measurement)
+where the run has none. A second run at 200 km/h has the rail roughness of ISO 3095 over 16 mm - 1.6 m joined to
+the ORE B176 low-disturbance track irregularity spectrum over 2 - 5 m (``COMBINED_SPECTRUM``), reconstructed at 0
+and 1 % noise (and by method (b) at 1 % with --kalman). About 7 minutes in all on two cores with --kalman.
 
     .venv/bin/python benchmarks/reconstruction_validation.py --wheelset default --duration 0.5 [--kalman]
 """
@@ -31,6 +38,8 @@ import argparse
 import json
 import re
 import time
+from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -97,21 +106,24 @@ REDUCED_FMAX_HZ = 6000.0
 DEFAULT_SECTION = "## Default wheelset"
 
 
-def run_default(work: Path, speed: float, duration: float) -> Path:
-    """The embedded default scenario at ``speed`` for ``duration``, on the reduced-order path."""
+def run_default(work: Path, speed: float, duration: float, roughness: dict | None = None, tag: str = "") -> Path:
+    """The embedded default scenario at ``speed`` for ``duration``, on the reduced-order path (its [roughness]
+    replaced by ``roughness`` where given; ``tag`` names such a run's folder)."""
     import tomllib
 
     from flexwheel.scenarios.run import run_scenario
     from flexwheel.scenarios.schema import default_scenario_text, scenario_from_dict, with_reduction
 
-    out = work / f"default_{speed:g}"
+    out = work / f"default_{speed:g}{tag}"
     res = out / "results.h5"
     if res.is_file():
         return res
     d = tomllib.loads(default_scenario_text())
-    d["name"] = f"reconstruction_default_{speed:g}"
+    d["name"] = f"reconstruction_default_{speed:g}{tag}"
     d["motion"] = {"speed_kmh": speed, "duration_s": duration}
     d["outputs"]["rail_window_m"] = 0.0
+    if roughness is not None:
+        d["roughness"] = roughness
     sc = with_reduction(scenario_from_dict(d, name=d["name"], source="<embedded default>"), REDUCED_FMAX_HZ)
     t0 = time.time()
     run_scenario(sc, out_dir=out, progress=False)
@@ -119,14 +131,71 @@ def run_default(work: Path, speed: float, duration: float) -> Path:
     return res
 
 
-def case(results: Path, speed: float, label: str, **kw) -> tuple:
+# The rail roughness of the irregularity case: (spectrum, shortest and longest band centre, m). ISO 3095 up to the
+# runs' 1.6 m, the ORE B176 low-disturbance spectrum (``model.roughness.german``) from the next band, 2 m, to 5 m.
+COMBINED_SPECTRUM = (("iso3095", 0.016, 1.6), ("german:low", 2.0, 5.0))
+
+
+def combined_levels() -> list[tuple[float, float, str]]:
+    """(band centre m, level dB re 1 um, spectrum) of ``COMBINED_SPECTRUM``, longest wavelength first."""
+    from flexwheel.model.roughness import band_centres, spectrum
+
+    rows = []
+    for name, lmin, lmax in COMBINED_SPECTRUM:
+        c = band_centres(lmin, lmax)
+        rows += [(float(w), float(lv), name) for w, lv in zip(c, spectrum(name).band_levels_db(c))]
+    return sorted(rows, reverse=True)
+
+
+def combined_roughness(work: Path) -> dict:
+    """The [roughness] table of the irregularity run: the combined levels as a CSV (wavelength_m, level_db) in
+    ``work``, the default scenario's seed, the band 16 mm - 5 m."""
+    path = work / "iso3095_ore_b176_low.csv"
+    rows = combined_levels()
+    path.write_text("wavelength_m,level_db\n" + "".join(f"{w:.10g},{lv:.6f}\n" for w, lv, _ in rows))
+    return {"kind": "spectrum", "spectrum": str(path), "seed": 1, "wavelength_m": [rows[-1][0], rows[0][0]]}
+
+
+@contextmanager
+def suspension_dampers(scale: float):
+    """While it lasts, the transfers are built on the primary suspension with its dampers times ``scale`` (the
+    run keeps its own): ``model.reconstruction.wheelset_for`` takes ``model.suspension.suspend``'s default
+    suspension, which this swaps for the scaled one. Raises if no transfer was built on it."""
+    from flexwheel.model import suspension as susp
+
+    original = susp.suspend
+    base = susp.PrimarySuspension()
+    scaled = replace(base, vertical_damping=scale * base.vertical_damping, lateral_damping=scale * base.lateral_damping)
+    calls = []
+
+    def suspend(model, suspension=None):
+        calls.append(suspension)
+        return original(model, suspension if suspension is not None else scaled)
+
+    susp.suspend = suspend
+    try:
+        yield scaled
+    finally:
+        susp.suspend = original
+    if not any(c is None for c in calls):
+        raise RuntimeError("suspension_dampers: no transfer was built on the default suspension")
+
+
+def case(results: Path, speed: float, label: str, suspension_damping: float | None = None, **kw) -> tuple:
     from flexwheel.scenarios.reconstruct import ReconstructRequest, read_signals, reconstruct
 
     req = dict(speed_kmh=speed, noise_rms=0.01, seed=0, mass="lumped")
     req.update(kw)
     t0 = time.time()
-    r = reconstruct(read_signals(results), ReconstructRequest(**req))
-    row = {"label": label, "speed_kmh": speed, "request": req, "wall_s": time.time() - t0, **r.to_dict()}
+    if suspension_damping is None:
+        r = reconstruct(read_signals(results), ReconstructRequest(**req))
+        extra = {}
+    else:
+        with suspension_dampers(suspension_damping) as s:
+            r = reconstruct(read_signals(results), ReconstructRequest(**req))
+        extra = {"suspension_damping_scale": suspension_damping, "vertical_damping_n_s_m": s.vertical_damping}
+    row = {"label": label, "request": req, **extra, "wall_s": time.time() - t0, **r.to_dict()}
+    row["run_speed_kmh"] = speed  # the run's (the result's speed_kmh is the model's)
     return row, r
 
 
@@ -277,10 +346,15 @@ def default_markdown(rows: list[dict], duration: float) -> str:
         f"{time.strftime('%Y-%m-%d')}: the embedded default scenario (the default wheelset, coarse mesh 0.05 m, "
         "H = 8, the default ballasted track, Hertz contact, 100 kN a wheel, ISO 3095 roughness 16 mm - 1.6 m, "
         f"20 kHz output) at each speed for {duration:g} s, stepped by the reduced-order path "
-        f"(`flexwheel simulate --reduced {REDUCED_FMAX_HZ:g}`), reconstructed with the run's model (lumped mass). "
+        f"(`flexwheel simulate --reduced {REDUCED_FMAX_HZ:g}`), reconstructed with the run's model (lumped mass); "
+        f"{machine()}. Model-error cases: the 200 km/h run at 1 % noise reconstructed with another mesh, the "
+        "primary suspension's dampers (the run's only damping) x 0.5 and x 1.5, the speed + 1 %, a loss factor "
+        "of 1e-3 (the run has none). Irregularity cases: a second 200 km/h run whose rail roughness is ISO 3095 "
+        "over 16 mm - 1.6 m joined to the ORE B176 low-disturbance spectrum over 2 - 5 m (table below). "
         "Worst one-third-octave level error against the true force over the valid samples, contact 0 / 1, dB; "
         "'clear': the bands 20 Hz - 1 kHz where the 1 % noise's expected level after the inversion "
-        "(`expected_noise`) is 10 dB or more below the true force's (their count).",
+        "(`expected_noise`) is 10 dB or more below the true force's (their count; for the model-error cases "
+        "those of the run's own 1 % case).",
         "",
         "| case | worst 20 Hz-1 kHz | Qm worst 20 Hz-1 kHz | worst, clear bands | Qm worst, clear bands | "
         "rms error, kN | Qm rms error, kN | true std, kN | coverage | wall, s |",
@@ -308,7 +382,80 @@ def default_markdown(rows: list[dict], duration: float) -> str:
         )
     lines += band_table(rows)
     lines += noise_table([r for r in rows if "expected_noise_db" in r])
+    irr = [r for r in rows if r.get("group") == "irregularity"]
+    if irr:
+        lines += spectrum_table(IRREGULARITY_SPEED)
+        base = [r for r in rows if r.get("group") == "noise" and r["run_speed_kmh"] == IRREGULARITY_SPEED]
+        lines += irregularity_table(base, irr)
     return "\n".join(lines) + "\n"
+
+
+def spectrum_table(speed_kmh: float) -> list[str]:
+    """The irregularity run's rail roughness per band: centre wavelength, level, spectrum, frequency at the speed."""
+    lines = [
+        "",
+        f"Rail roughness of the irregularity run (both rails, seed 1): band centre wavelength, level (dB re 1 um), "
+        f"the spectrum it is taken from, its frequency at {speed_kmh:g} km/h",
+        "",
+        "| wavelength, m | level, dB | spectrum | Hz |",
+        "| --- | --- | --- | --- |",
+    ]
+    rows = combined_levels()
+    for w, lv, name in rows:
+        if w >= 0.5:
+            lines.append(f"| {w:.3g} | {lv:.1f} | {name} | {speed_kmh / 3.6 / w:.1f} |")
+    lines.append(f"| {rows[-1][0]:.3g} - 0.4 | ISO 3095 | iso3095 | above {speed_kmh / 3.6 / 0.4:.0f} |")
+    return lines
+
+
+def _pair(row: dict | None, value, nd: int, signed: bool = True) -> str:
+    """Contact 0 / 1 of ``value(contact, k)`` formatted as ``_f`` (unsigned: without the +); '-' without the row."""
+    if row is None:
+        return "-"
+    cells = [_f(value(c, k), nd) for k, c in enumerate(row["contacts"])]
+    return " / ".join(cells if signed else [c.lstrip("+") for c in cells])
+
+
+def _noise_over_true(row: dict, i: int):
+    def value(c, k):
+        nz, tr = row["expected_noise_db"][k][i], c["true_db"][i]
+        return None if nz is None or tr is None else nz - tr
+
+    return value
+
+
+def irregularity_table(base: list[dict], irr: list[dict]) -> list[str]:
+    """Per band 20 Hz - 1 kHz, contact 0 / 1: the true force's level and the errors of the 1 % cases (both methods)
+    and of Qm, on the ISO 3095 run and on the irregularity run, and the expected noise against the force."""
+
+    def pick(rows, label_end):
+        return next((r for r in rows if r["label"].endswith(label_end)), None)
+
+    cols = [("ISO 3095", base), ("+ ORE B176", irr)]
+    keys = ("true", "noise - true", "error", "error (b)", "Qm")
+    lines = [
+        "",
+        "Per band, without and with the irregularity, 200 km/h, contact 0 / 1 (dB): true force level (re 1 N); "
+        "expected noise - true (1 %); error at 1 % noise, deconvolution; the same, method (b); Qm's error",
+        "",
+        "| band, Hz | " + " | ".join(f"{h}: {k}" for h, _ in cols for k in keys) + " |",
+        "| --- |" + " --- |" * (len(keys) * len(cols)),
+    ]
+    for i, f in enumerate(base[0]["contacts"][0]["bands_hz"]):
+        if not 19.9 <= f <= 1001:
+            continue
+        cells = []
+        for _, rows in cols:
+            one, kal = pick(rows, "noise 1 %"), pick(rows, "noise 1 %, kalman")
+            cells += [
+                _pair(one, lambda c, k, i=i: c["true_db"][i], 0, signed=False),
+                _pair(one, _noise_over_true(one, i), 0),
+                _pair(one, lambda c, k, i=i: c["error_db"][i], 1),
+                _pair(kal, lambda c, k, i=i: c["error_db"][i], 1),
+                _pair(one, lambda c, k, i=i: c["qm_error_db"][i], 1),
+            ]
+        lines.append(f"| {f:.0f} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def write_results(text: str | None = None, section: str | None = None) -> None:
@@ -323,25 +470,82 @@ def write_results(text: str | None = None, section: str | None = None) -> None:
     path.write_text(re.sub(r"\n{3,}", "\n\n", out))
 
 
+DEFAULT_MODEL_ERRORS = (
+    ("mesh 0.04 m", {"mesh_size": 0.04}),
+    ("mesh 0.06 m", {"mesh_size": 0.06}),
+    ("suspension dampers x 0.5", {"suspension_damping": 0.5}),
+    ("suspension dampers x 1.5", {"suspension_damping": 1.5}),
+    ("speed + 1 %", {"speed_kmh": 202.0}),
+    ("loss factor 1e-3", {"loss_factor": 1e-3}),
+)
+IRREGULARITY_SPEED = 200.0
+IRREGULARITY_TAG = "_irregularity"
+
+
+def noise_cases(res: Path, v: float, kalman: bool, prefix: str, group: str) -> list[dict]:
+    """The run at 0 and 1 % noise (and by method (b) at 1 %), the clear bands those of its 1 % case."""
+    mine = []
+    for noise in (0.0, 0.01):
+        row, r = case(res, v, f"{prefix}, noise {100 * noise:g} %", noise_rms=noise)
+        print(r.table().splitlines()[0], f"({row['wall_s']:.1f} s)")
+        mine.append(row)
+    mine[1]["expected_noise_db"] = expected_noise(res, mine[1])
+    if kalman:
+        row, r = case(res, v, f"{prefix}, noise 1 %, kalman", noise_rms=0.01, method="kalman")
+        print(r.table().splitlines()[0], f"({row['wall_s']:.1f} s)")
+        mine.append(row)
+    for row in mine:
+        row["group"] = group
+        row["clear"] = clear_bands(mine[1])
+    return mine
+
+
+def model_error_cases(res: Path, v: float, kalman: bool, clear: list) -> list[dict]:
+    """1 % noise on the run at ``v``, reconstructed with a model unlike the run's (``DEFAULT_MODEL_ERRORS``)."""
+    rows = []
+    for name, kw in DEFAULT_MODEL_ERRORS:
+        # method (b)'s time-domain model takes no loss factor (it refuses one)
+        for method in ("deconvolution", "kalman") if kalman and "loss_factor" not in kw else ("deconvolution",):
+            label = f"{v:g} km/h, 1 %, {name}" + (", kalman" if method == "kalman" else "")
+            row, r = case(res, v, label, noise_rms=0.01, method=method, **kw)
+            print(r.table().splitlines()[0], f"({row['wall_s']:.1f} s)")
+            row["group"], row["clear"] = "model error", clear
+            rows.append(row)
+    return rows
+
+
+def machine() -> str:
+    import os
+    import platform
+
+    name = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()}-core {name}"
+
+
 def main_default(a) -> None:
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
     rows = []
-    for v in [float(s) for s in a.speeds.split(",")]:
+    speeds = [float(s) for s in a.speeds.split(",")]
+    for v in speeds:
         res = run_default(work, v, a.duration)
-        mine = []
-        for noise in (0.0, 0.01):
-            row, r = case(res, v, f"{v:g} km/h, noise {100 * noise:g} %", noise_rms=noise)
-            print(r.table().splitlines()[0], f"({row['wall_s']:.1f} s)")
-            mine.append(row)
-        mine[1]["expected_noise_db"] = expected_noise(res, mine[1])
-        if a.kalman:
-            row, r = case(res, v, f"{v:g} km/h, noise 1 %, kalman", noise_rms=0.01, method="kalman")
-            print(r.table().splitlines()[0], f"({row['wall_s']:.1f} s)")
-            mine.append(row)
-        for row in mine:
-            row["clear"] = clear_bands(mine[1])
+        mine = noise_cases(res, v, a.kalman, f"{v:g} km/h", "noise")
         rows += mine
+        if v == IRREGULARITY_SPEED:
+            rows += model_error_cases(res, v, a.kalman, mine[1]["clear"])
+    if IRREGULARITY_SPEED in speeds:
+        v = IRREGULARITY_SPEED
+        t0 = time.time()
+        res = run_default(work, v, a.duration, combined_roughness(work), IRREGULARITY_TAG)
+        print(f"  irregularity run ready: {time.time() - t0:.0f} s")
+        rows += noise_cases(res, v, a.kalman, f"{v:g} km/h, ISO 3095 + ORE B176", "irregularity")
     (HERE / "results" / "reconstruction_validation_default.json").write_text(json.dumps(rows, indent=1))
     section = default_markdown(rows, a.duration)
     write_results(section=section)
