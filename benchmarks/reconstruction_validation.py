@@ -27,7 +27,8 @@ request's damping_scale scales Rayleigh damping, which this run has none of), sp
 with --kalman, and by the deconvolution a loss factor of 1e-3 on the rotating body (the default for a measurement)
 where the run has none. A second run at 200 km/h has the rail roughness of ISO 3095 over 16 mm - 1.6 m joined to
 the ORE B176 low-disturbance track irregularity spectrum over 2 - 5 m (``COMBINED_SPECTRUM``), reconstructed at 0
-and 1 % noise (and by method (b) at 1 % with --kalman). About 7 minutes in all on two cores with --kalman.
+and 1 % noise (and by method (b) at 1 % with --kalman). About 4.5 minutes in all on two cores with --kalman (four
+runs of about 20 s, method (b) about 16 s a case).
 
     .venv/bin/python benchmarks/reconstruction_validation.py --wheelset default --duration 0.5 [--kalman]
 """
