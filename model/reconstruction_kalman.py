@@ -24,7 +24,16 @@ deconvolution's estimate from the residual outside the transfer's range; the ran
 maximises the innovations' likelihood over a grid of factors of the deconvolution's own mean squared increment.
 The band is +- 2 sigma of the smoother's steady-state covariance of Q.
 
-The speed is constant over the record (the demodulation at the bridges' own spin, the model at the given speed).
+**A changing speed** (``varying_kalman``): harmonic 1 reduced on the basis of the record's top spin, then at each
+spin of a grid no more than SPIN_STEP apart on that basis (the coordinates z the same at every spin), each
+discretised as above; the step k -> k+1 takes Phi at the spin of t_k + dt / 2 and the sample k the measurement rows
+at the spin of t_k, linearly interpolated between the grid's spins; the demodulation is at the wheel's angle (the
+integral of the speed). Without a steady state the Riccati recursion runs over every step; the smoother recomputes
+each segment's gains from the predicted covariances kept at checkpoints (memory START_MAX_BYTES), and runs the
+smoothed covariance backwards along, so the band follows the speed. The deconvolution that gives the static force,
+q's reference and the noise works at the mean speed; its residual then holds the one-speed model's error as well as
+the noise, so the noise variance is also chosen by the innovations' likelihood, over factors <= 1 of it (q, then
+the noise, then q again). The angular acceleration's own terms are left out (``varying_speed`` gives their size).
 """
 
 from __future__ import annotations
@@ -42,6 +51,7 @@ from .response import contact_force
 
 TWO_PI = 2.0 * np.pi
 Q_FACTORS = 10.0 ** np.arange(-2.0, 2.01, 0.5)  # the grid of the random walk's intensity, times the reference
+R_FACTORS = 10.0 ** np.arange(-4.0, 0.01, 0.5)  # at a changing speed: the noise variance's, times the residual's
 
 
 @dataclass
@@ -125,6 +135,7 @@ class KalmanEstimate:
     std: np.ndarray  # (n_c,) at one speed (the steady state), (n, n_c) at a changing speed
     q: float  # the random walk's increment intensity (N^2 / s)
     loglik: dict = field(default_factory=dict)
+    sigma: float = 0.0  # the measurement noise's std per channel sample the filter took
 
     @property
     def lower(self):
@@ -443,21 +454,42 @@ def kalman_estimate(
 
 def _estimate(d, km, sigma_channel, static_force, q_ref) -> KalmanEstimate:
     d = d - d.mean(axis=0)
-    y = np.concatenate([d.real, d.imag], axis=1) / sigma_channel
     skip = min(len(d) // 10, 200)
     varying = isinstance(km, VaryingKalman)
-    best, lls = None, {}
-    for f in Q_FACTORS:
+    m = 2 * d.shape[1]
+
+    def fit(fq: float, fr: float):
+        """The filter at q = fq q_ref and the noise variance fr sigma^2; the likelihood of the unscaled
+        measurements (the scaling's Jacobian, -(n - skip) m / 2 log(fr sigma^2), added back)."""
+        r2 = fr * sigma_channel**2
+        y = np.concatenate([d.real, d.imag], axis=1) / np.sqrt(r2)
         if varying:
-            sys, scale = scaled_varying(km, f * q_ref, sigma_channel**2)
+            sys, scale = scaled_varying(km, fq * q_ref, r2)
             run = run_filter_varying(sys, y, skip)
         else:
-            Phs, Hs, Qs, scale = _scaled(km, f * q_ref, sigma_channel**2)
+            Phs, Hs, Qs, scale = _scaled(km, fq * q_ref, r2)
             sys, run = None, run_filter(Phs, Hs, Qs, y, skip)
-        lls[float(f)] = run.loglik
-        if best is None or run.loglik > lls[best[0]]:
-            best = (float(f), run, scale, sys)
-    f, run, scale, sys = best
+        return run.loglik - 0.5 * (len(d) - skip) * m * np.log(r2), (run, scale, sys, r2)
+
+    lls: dict = {}
+    best = None
+
+    def search(factors, which, other):
+        nonlocal best
+        for f in factors:
+            key = (float(f), other) if which == "q" else (other, float(f))
+            if key not in lls:
+                ll, out = fit(*key)
+                lls[key] = ll
+                if best is None or ll > lls[best[0]]:
+                    best = (key, out)
+        return best[0]
+
+    fq, fr = search(Q_FACTORS, "q", 1.0)
+    if varying:  # the deconvolution's one-speed residual holds model error too: the noise by the likelihood as well
+        fq, fr = search(R_FACTORS, "r", fq)
+        fq, fr = search(Q_FACTORS, "q", fr)
+    run, scale, sys, r2 = best[1]
     qi = slice(2 * km.n_z, 2 * km.n_z + km.n_c)
     if varying:
         ss, std = smooth_varying(run, sys, qi)
@@ -468,4 +500,5 @@ def _estimate(d, km, sigma_channel, static_force, q_ref) -> KalmanEstimate:
         std = np.sqrt(np.clip(np.diag(Ps)[qi], 0.0, None)) * scale[qi]
     held = ss[:, qi] * scale[qi]
     dyn = half_sample_back(held)
-    return KalmanEstimate(dyn + np.asarray(static_force)[None, :], std, f * q_ref, lls)
+    loglik = {f"q x{k[0]:g}, r x{k[1]:g}": v for k, v in lls.items()}
+    return KalmanEstimate(dyn + np.asarray(static_force)[None, :], std, fq * q_ref, loglik, float(np.sqrt(r2)))

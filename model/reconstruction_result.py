@@ -75,7 +75,9 @@ class ReconstructionResult:
             "valid_to_s": float(self.time[self.valid][-1]) if self.valid.any() else None,
             "settings": self.settings,
             "force_mean_n": self.force[self.valid].mean(axis=0).tolist() if self.valid.any() else None,
-            "band_halfwidth_n": (0.5 * (self.upper - self.lower)[0]).tolist(),
+            "band_halfwidth_n": (
+                np.median(0.5 * (self.upper - self.lower)[self.valid], axis=0).tolist() if self.valid.any() else None
+            ),
             "contacts": self.contacts,
             "notices": list(self.notices),
         }

@@ -409,6 +409,8 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
         valid = np.ones(len(t), bool)
         valid[: min(len(t) // 10, 200)] = False  # the filter's start-up (as in the likelihood)
         extra = {"kalman_q_n2_per_s": est.q, "kalman_states": km.n_s, "kalman_q_rule": "innovation likelihood"}
+        extra["kalman_spins"] = len(km.spins) if isinstance(km, rk.VaryingKalman) else 1
+        extra["kalman_noise_per_sample"] = est.sigma
     qm = None
     if sig.qm is not None:
         contacts = [int(c) for c in sig.attrs.get("gauge_contacts", range(sig.qm.shape[1]))]
