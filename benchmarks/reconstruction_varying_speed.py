@@ -84,7 +84,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=0.5)
     ap.add_argument("--work", default="runs/reconstruction_varying_speed")
+    ap.add_argument("--table-only", action="store_true", help="rewrite the .md from the .json only")
     a = ap.parse_args()
+    if a.table_only:
+        rows = json.loads((RESULTS / "reconstruction_varying_speed.json").read_text())
+        (RESULTS / "reconstruction_varying_speed.md").write_text(markdown(rows, a.duration))
+        return
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -102,10 +107,24 @@ def main() -> None:
     (RESULTS / "reconstruction_varying_speed.md").write_text(markdown(rows, a.duration))
 
 
-def markdown(rows: list[dict], duration: float) -> str:
+def cpu_name() -> str:
+    """The processor's model name (/proc/cpuinfo) and the cores this process may use."""
+    import os
     import platform
 
-    cpu = platform.processor() or platform.machine()
+    name = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name}, {len(os.sched_getaffinity(0))} cores"
+
+
+def markdown(rows: list[dict], duration: float) -> str:
+    cpu = cpu_name()
     lines = [
         "# Contact-force reconstruction at a changing speed (method b)",
         "",
