@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import time
 from contextlib import contextmanager
@@ -516,18 +517,9 @@ def model_error_cases(res: Path, v: float, kalman: bool, clear: list) -> list[di
 
 
 def machine() -> str:
-    import os
-    import platform
+    from machine import cpu_model  # benchmarks/machine.py
 
-    name = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{os.cpu_count()}-core {name}"
+    return f"{os.cpu_count()}-core {cpu_model()}"
 
 
 def main_default(a) -> None:

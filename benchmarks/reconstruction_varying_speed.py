@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import measured_on  # benchmarks/machine.py
 
 from flexwheel.model.geometry import resolve_geometry
 from flexwheel.model.reconstruction import TransferSettings
@@ -107,28 +108,11 @@ def main() -> None:
     (RESULTS / "reconstruction_varying_speed.md").write_text(markdown(rows, a.duration))
 
 
-def cpu_name() -> str:
-    """The processor's model name (/proc/cpuinfo) and the cores this process may use."""
-    import os
-    import platform
-
-    name = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{name}, {len(os.sched_getaffinity(0))} cores"
-
-
 def markdown(rows: list[dict], duration: float) -> str:
-    cpu = cpu_name()
     lines = [
         "# Contact-force reconstruction at a changing speed (method b)",
         "",
-        f"`benchmarks/reconstruction_varying_speed.py`, {time.strftime('%Y-%m-%d')}, {cpu}; records of {duration:g} s "
+        f"`benchmarks/reconstruction_varying_speed.py`, {measured_on()}; records of {duration:g} s "
         "from `model.varying_speed` (default wheelset, mesh 0.05 m, 100 kN + 10 kN rms (1/f, 20 Hz - 2 kHz) a "
         "wheel); error of the reconstructed force per one-third-octave band against the true force (dB).",
         "",
