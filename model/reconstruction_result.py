@@ -96,13 +96,21 @@ class ReconstructionResult:
         with open(path, "w") as f:
             json.dump(self.to_dict(series), f, indent=1)
 
+    @property
+    def speed_label(self) -> str:
+        """'200 km/h', or '197.8-200 km/h (changing)' where the speed changes over the record."""
+        lo, hi = self.settings.get("speed_kmh_min"), self.settings.get("speed_kmh_max")
+        if lo is None or hi is None or hi - lo <= 1e-3 * hi:
+            return f"{self.speed_kmh:g} km/h"
+        return f"{lo:.4g}-{hi:.4g} km/h (changing)"
+
     def table(self) -> str:
         s = self.settings
         lines = [
-            f"{self.method} at {self.speed_kmh:g} km/h: lambda = {s.get('lambda_rel', float('nan')):.3g} (rule "
+            f"{self.method} at {self.speed_label}: lambda = {s.get('lambda_rel', float('nan')):.3g} (rule "
             f"{s.get('lambda_rule')}), noise {s.get('noise_per_sample', float('nan')):.3g} per channel sample, "
-            f"band +-{0.5 * (self.upper - self.lower)[0, 0] / 1e3:.3g} kN, valid {s.get('edge_s', 0):.3g} s from "
-            "each end"
+            f"band +-{np.median(0.5 * (self.upper - self.lower)[:, 0]) / 1e3:.3g} kN, valid "
+            f"{s.get('edge_s', 0):.3g} s from each end"
             + (
                 f"; kalman q = {s['kalman_q_n2_per_s']:.3g} N^2/s (rule {s.get('kalman_q_rule')})"
                 if "kalman_q_n2_per_s" in s

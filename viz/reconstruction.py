@@ -27,7 +27,7 @@ def plot_reconstruction(result, path) -> None:
             ax.axvspan(t[v][-1], t[-1], color="0.85", lw=0)
         ax.set_xlabel("time, s")
         ax.set_ylabel("vertical contact force, kN")
-        ax.set_title(f"contact {c}, {result.speed_kmh:g} km/h")
+        ax.set_title(f"contact {c}, {result.speed_label}")
         ax.legend(fontsize=7)
         if result.contacts:
             b = result.contacts[c]
