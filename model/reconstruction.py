@@ -237,6 +237,50 @@ def spin_from_signal(t, S1, S2, omega_guess: float, span: float = 0.05) -> tuple
     return float(omega_guess * s), line
 
 
+def chirp_from_signal(t, S1, S2, omega_guess: float, span: float = 0.05, max_change: float = 0.25):
+    """(Omega_0, alpha, power ratio): the spin at t[0] and its constant rate (rad/s^2) that the bridges' own
+    once-per-revolution line gives, and the line's power at (Omega_0, alpha) over its power at the best constant spin.
+
+    The angle Omega_0 (t - t0) + alpha (t - t0)^2 / 2 of a constant acceleration (braking) maximises the power of
+    the line, sum_b |sum_t h(t) z_b e^{-i theta(t)}|^2 (``angle_scale_from_signal``): for each alpha of a grid
+    whose step moves the angle at the record's end by pi / 4 (over a change of the spin of up to ``max_change``
+    of it over the record) the best Omega_0 on a grid of 1/8 of the line spacing, then both by Nelder-Mead from
+    the best point. A wrong alpha smears the line, so the peak in alpha is as sharp as the record is long."""
+    from scipy.optimize import minimize
+
+    t = np.asarray(t, float)
+    tc = t - t[0]
+    T = tc[-1] + (tc[1] - tc[0])
+    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
+    zw = np.hanning(len(t))[:, None] * z
+    omega_c, _ = spin_from_signal(t, S1, S2, omega_guess, span)
+
+    def power(w0, a):
+        return float(np.sum(np.abs(np.exp(-1j * (w0 * tc + 0.5 * a * tc * tc)) @ zw) ** 2))
+
+    p_const = power(omega_c, 0.0)
+    a_step = np.pi / 2.0 / T**2
+    n_a = int(np.ceil(max_change * omega_c / T / a_step))
+    w_step = TWO_PI / T / 8.0
+    best = (p_const, omega_c, 0.0)
+    for a in a_step * np.arange(-n_a, n_a + 1):
+        # the spin at the start moves by -a T / 2 for the same mean spin
+        w_mid = omega_c - 0.5 * a * T
+        for w0 in w_mid + w_step * np.arange(-4, 5):
+            p = power(w0, a)
+            if p > best[0]:
+                best = (p, w0, a)
+    _, w0, a = best
+    opt = minimize(
+        lambda x: -power(w0 + x[0] * w_step, a + x[1] * a_step) / best[0],
+        np.zeros(2),
+        method="Nelder-Mead",
+        options={"xatol": 1e-6, "fatol": 1e-12, "initial_simplex": [[0, 0], [0.5, 0], [0, 0.5]]},
+    )
+    w0, a = w0 + opt.x[0] * w_step, a + opt.x[1] * a_step
+    return float(w0), float(a), power(w0, a) / p_const
+
+
 @dataclass
 class Deconvolution:
     """The reconstructed forces (n, n_contacts) N, their noise std (n_contacts,) N, and how they were found."""

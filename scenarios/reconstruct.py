@@ -38,6 +38,7 @@ from flexwheel.model.reconstruction import (
     TransferSettings,
     angle_scale_from_signal,
     check_layout,
+    chirp_from_signal,
     deconvolve,
     demodulate_at,
     spin_from_signal,
@@ -251,9 +252,11 @@ def _geometry(req: ReconstructRequest, sig: Signals):
     return geo
 
 
-def speed_of(req: ReconstructRequest, sig: Signals, geo) -> SpeedProfile:
-    """The running speed over the record (time from its first sample): the signals' speed channel (within
-    SPEED_TOLERANCE of --speed-kmh where both are given), else the speed given."""
+def speed_of(req: ReconstructRequest, sig: Signals, geo) -> tuple[SpeedProfile, str]:
+    """(profile, source): the running speed over the record (time from its first sample) and where it comes from:
+    "channel", the signals' speed channel (within SPEED_TOLERANCE of --speed-kmh where both are given); "bridges",
+    a constant acceleration that the bridges' once-per-revolution line shows (``chirp_from_signal``, where the
+    spin changes by more than VARYING_SPEED over the record); else "given", the speed given."""
     R = geo.rolling_radius
     if sig.speed_kmh is not None:
         v = np.asarray(sig.speed_kmh, float)
@@ -262,10 +265,16 @@ def speed_of(req: ReconstructRequest, sig: Signals, geo) -> SpeedProfile:
                 f"speed-kmh: {req.speed_kmh:g} km/h but the speed channel of {sig.source} has a mean of "
                 f"{v.mean():.6g} km/h (more than {100 * SPEED_TOLERANCE:g} % apart)"
             )
-        return SpeedProfile(sig.t - sig.t[0], v * KMH, R)
+        return SpeedProfile(sig.t - sig.t[0], v * KMH, R), "channel"
     if req.speed_kmh is None:
         raise AnalysisError(f"speed-kmh: give the running speed ({sig.source} has no speed_kmh channel)")
-    return SpeedProfile.constant(req.speed_kmh * KMH, R)
+    omega = req.speed_kmh * KMH / R
+    t = sig.t - sig.t[0]
+    w0, alpha, _ = chirp_from_signal(t, sig.S1, sig.S2, omega, span=SPEED_TOLERANCE)
+    T = float(t[-1])
+    if abs(alpha) * T > VARYING_SPEED * abs(w0):
+        return SpeedProfile(np.array([0.0, T]), np.array([w0, w0 + alpha * T]) * R, R), "bridges"
+    return SpeedProfile.constant(req.speed_kmh * KMH, R), "given"
 
 
 def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, list, object]:
@@ -278,13 +287,14 @@ def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, li
         raise AnalysisError(f"fmax-hz: need 0 < fmin-hz < fmax-hz, got {req.fmin_hz:g} and {req.fmax_hz:g}")
     if geo.rolling_radius is None:
         raise AnalysisError("geometry: it has no rolling_radius to turn the speed into the spin")
-    profile = speed_of(req, sig, geo)
+    profile, source = speed_of(req, sig, geo)
     v = profile.speed(sig.t - sig.t[0])
     mean_kmh = float(np.mean(v)) / KMH
     omega = omega_from_speed(mean_kmh, geo.rolling_radius)
     if req.method == "deconvolution" and np.ptp(v) > DECONVOLUTION_SPEED_SPAN * np.mean(v):
+        what = "speed_kmh: the speed" if source == "channel" else "speed: the bridges' line shows the speed"
         raise AnalysisError(
-            f"speed_kmh: the speed changes from {v.min() / KMH:.4g} to {v.max() / KMH:.4g} km/h over the record; the "
+            f"{what} changing from {v.min() / KMH:.4g} to {v.max() / KMH:.4g} km/h over the record; the "
             f"deconvolution takes one speed (within {100 * DECONVOLUTION_SPEED_SPAN:g} %): use --method kalman"
         )
     if "omega_rad_s" in sig.attrs:
@@ -361,13 +371,13 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
     with the true force where known."""
     geo = _geometry(req, sig)
     omega, points, layout = check_request(req, sig, geo)
-    profile = speed_of(req, sig, geo)
+    profile, source = speed_of(req, sig, geo)
     settings = settings_for(req, sig)
     settings.check()
     add_noise(sig, req.noise_rms, req.seed)
     notices = []
     t = sig.t - sig.t[0]
-    channel = sig.speed_kmh is not None
+    channel = source != "given"  # the speed from a channel or the bridges' line: the angle its integral
     if channel:  # the channel's scale error (a speedometer's) corrected for the angle and the model alike
         scale, _ = angle_scale_from_signal(sig.S1, sig.S2, profile.angle(t))
         profile = SpeedProfile(profile.times, profile.speeds * scale, profile.rolling_radius)
@@ -422,7 +432,7 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
         "fmax_hz": req.fmax_hz,
         "omega_rad_s": omega,
         "spin_from_signal_rad_s": spin,
-        "speed_from": "channel" if channel else "given",
+        "speed_from": source,
         "speed_kmh_min": float(profile.speed(t).min()) / KMH,
         "speed_kmh_max": float(profile.speed(t).max()) / KMH,
         "layout": req.layout,

@@ -195,7 +195,7 @@ def one_channel_csv(run, tmp_path):
         (None, ["--fmax-hz", "6000"], r"sample_rate_hz: .* too low for fmax 6000 Hz"),
         (None, ["--noise-rms", "-1"], r"noise-rms: must be >= 0"),
         (None, ["--rayleigh", "10"], r"rayleigh: expected ALPHA,BETA"),
-        (ramp, ["--speed-kmh"], r"speed_kmh: the speed changes from 190 to 200 km/h .* use --method kalman"),
+        (ramp, ["--speed-kmh"], r"speed_kmh: the speed changing from 190 to 200 km/h .* use --method kalman"),
         (ramp, ["--speed-kmh", "250"], r"speed-kmh: 250 km/h but the speed channel of .* has a mean of 195 km/h"),
         (zero_speed, ["--speed-kmh", "--method", "kalman"], r"speed_kmh: .* not a finite value > 0 km/h"),
         (no_speed, ["--speed-kmh"], r"speed-kmh: give the running speed \(.*none.csv has no speed_kmh channel\)"),

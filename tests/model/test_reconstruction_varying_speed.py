@@ -72,3 +72,40 @@ def test_the_model_follows_the_speed(braking):
     assert min(w_held) > 1.5
     assert follow.settings["kalman_noise_per_sample"] < 0.5 * follow.settings["noise_per_sample"]
     assert 0.8 < np.mean((follow.true_force >= follow.lower) & (follow.true_force <= follow.upper))
+
+
+def test_the_speed_from_the_bridges_alone(braking):
+    """The same record without its speed channel, --speed-kmh 175 (the mean, as a guess): the bridges'
+    once-per-revolution line gives the constant deceleration (``chirp_from_signal``: the start spin to 1e-5, the
+    rate to 1e-4), the Kalman model follows it as from the channel (the force within 2 % of the dynamic force's
+    std of the channel's reconstruction; measured 0.65 %, worst band 0.22 / 0.14 dB as with the channel), and the
+    deconvolution, which takes one speed, refuses the record by name."""
+    import h5py
+
+    from flexwheel.model.errors import AnalysisError
+
+    src, dst = braking / "braking.h5", braking / "no_channel.h5"
+    with h5py.File(src) as f, h5py.File(dst, "w") as g:
+        for k in ("time", "bridge/S1", "bridge/S2", "loads/Q"):
+            g[k] = f[k][:]
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        v_true = f["speed_kmh"][:]
+    req = rec.ReconstructRequest(
+        speed_kmh=175.0, geometry=str(braking / "small.toml"), method="kalman", mass="consistent", loss_factor=0.0,
+        rayleigh=(2.0, 2e-6),
+    )  # fmt: skip
+    sig = rec.read_signals(dst)
+    geo = rec._geometry(req, sig)
+    profile, source = rec.speed_of(req, sig, geo)
+    assert source == "bridges"
+    t = sig.t - sig.t[0]
+    np.testing.assert_allclose(profile.speed(t) / KMH, v_true, rtol=1e-4)
+    bridges = rec.reconstruct(sig, req)
+    channel = run(braking)
+    assert bridges.settings["speed_from"] == "bridges" and channel.settings["speed_from"] == "channel"
+    v = channel.valid & bridges.valid
+    scale = np.std(channel.true_force[v], axis=0).min()
+    assert np.abs(bridges.force[v] - channel.force[v]).max() < 0.02 * scale
+    with pytest.raises(AnalysisError, match=r"speed: the bridges' line shows the speed changing from 150 to 200 km/h"):
+        rec.reconstruct(rec.read_signals(dst), rec.ReconstructRequest(**{**req.__dict__, "method": "deconvolution"}))
