@@ -148,8 +148,13 @@ def read_signals(path, sample_rate_hz: float | None = None) -> Signals:
 
 
 def _read_csv(p: Path, sample_rate_hz: float | None) -> Signals:
-    with open(p, newline="") as fh:
-        rows = list(csv.reader(fh))
+    try:
+        with open(p, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError as e:
+        raise AnalysisError(f"signals: {p} is not a UTF-8 text CSV file (byte {e.start})") from None
+    except csv.Error as e:
+        raise AnalysisError(f"signals: {p} is not a readable CSV file ({e})") from None
     if len(rows) < 2:
         raise AnalysisError(f"signals: {p} holds no samples")
     head = [h.strip() for h in rows[0]]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from flexwheel.cli import main
+from flexwheel.scenarios import reconstruct as rec
 
 
 def small_geometry_text() -> str:
@@ -220,3 +221,72 @@ def test_bad_input_one_line(run, tmp_path, capsys, make, extra, message):
 
     assert re.search(message, err), err
     assert not (tmp_path / "o").exists()
+
+
+# -- fuzzed measured files: read and checked, or refused in one line naming the field, never a traceback --------
+def _mutated_csv(base: str, data, op) -> bytes:
+    from hypothesis import strategies as st
+
+    lines = base.splitlines()
+    if op == "cell":
+        i = data.draw(st.integers(0, len(lines) - 1))
+        cells = lines[i].split(",")
+        j = data.draw(st.integers(0, len(cells) - 1))
+        cells[j] = data.draw(st.sampled_from(["", "nan", "inf", "-1", "0", "x", "1e400", "S1_0", "speed_kmh", "3,4"]))
+        lines[i] = ",".join(cells)
+    elif op == "column":  # a column dropped or renamed
+        cells = lines[0].split(",")
+        j = data.draw(st.integers(0, len(cells) - 1))
+        new = data.draw(st.sampled_from([None, "S1_2", "Q_0", "time", "speed_kmh", "S2_0"]))
+        keep = [k for k in range(len(cells)) if new is not None or k != j]
+        if new is not None:
+            cells[j] = new
+        lines = [
+            ",".join(r.split(",")[k] for k in keep if k < len(r.split(","))) for r in [",".join(cells)] + lines[1:]
+        ]
+    elif op == "rows":
+        lines = lines[: data.draw(st.integers(0, len(lines)))]
+    else:  # bytes
+        text = "\n".join(lines).encode()
+        at = data.draw(st.integers(0, len(text)))
+        return text[:at] + data.draw(st.binary(min_size=1, max_size=8)) + text[at:]
+    return ("\n".join(lines) + "\n").encode()
+
+
+@pytest.fixture(scope="module")
+def base_csv(run, tmp_path_factory):
+    with h5py.File(run / "run" / "results.h5") as f:
+        t, S1, S2 = f["time"][:-1:4], f["bridge/S1"][:-1:4], f["bridge/S2"][:-1:4]  # 2.5 kHz: fmax 1 kHz below
+    v = np.linspace(200.0, 199.0, len(t))
+    rows = ["time,S1_0,S2_0,S1_1,S2_1,speed_kmh"]
+    rows += [",".join(repr(float(x)) for x in r) for r in zip(t, S1[:, 0], S2[:, 0], S1[:, 1], S2[:, 1], v)]
+    return "\n".join(rows), run / "small.toml"
+
+
+def test_fuzzed_measured_csv_is_read_or_refused_in_one_line(base_csv, tmp_path_factory):
+    """Mutated measured CSVs (a cell made empty, NaN, infinite, negative, text; a column dropped or renamed; rows
+    cut; bytes inserted): ``read_signals`` and the request's checks (``check_request``: layout, speed, the speed
+    channel, the sample rate, the bridges) accept the file or raise one FlexwheelError of one line that names a
+    field; no other exception. Hypothesis, 60 files."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from flexwheel.model.errors import FlexwheelError
+
+    base, geometry = base_csv
+    work = tmp_path_factory.mktemp("fuzz")
+
+    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(data=st.data(), op=st.sampled_from(["cell", "cell", "column", "rows", "bytes"]))
+    def check(data, op):
+        path = work / "m.csv"
+        path.write_bytes(_mutated_csv(base, data, op))
+        req = rec.ReconstructRequest(speed_kmh=200.0, geometry=str(geometry), fmax_hz=1000.0, method="kalman")
+        try:
+            sig = rec.read_signals(path)
+            rec.check_request(req, sig, rec._geometry(req, sig))
+        except FlexwheelError as e:
+            msg = str(e)
+            assert "\n" not in msg and msg and ":" in msg.split()[0] + " ", msg
+
+    check()
