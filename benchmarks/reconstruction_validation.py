@@ -40,8 +40,6 @@ import json
 import os
 import re
 import time
-from contextlib import contextmanager
-from dataclasses import replace
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -158,44 +156,20 @@ def combined_roughness(work: Path) -> dict:
     return {"kind": "spectrum", "spectrum": str(path), "seed": 1, "wavelength_m": [rows[-1][0], rows[0][0]]}
 
 
-@contextmanager
-def suspension_dampers(scale: float):
-    """While it lasts, the transfers are built on the primary suspension with its dampers times ``scale`` (the
-    run keeps its own): ``model.reconstruction.wheelset_for`` takes ``model.suspension.suspend``'s default
-    suspension, which this swaps for the scaled one. Raises if no transfer was built on it."""
-    from flexwheel.model import suspension as susp
-
-    original = susp.suspend
-    base = susp.PrimarySuspension()
-    scaled = replace(base, vertical_damping=scale * base.vertical_damping, lateral_damping=scale * base.lateral_damping)
-    calls = []
-
-    def suspend(model, suspension=None):
-        calls.append(suspension)
-        return original(model, suspension if suspension is not None else scaled)
-
-    susp.suspend = suspend
-    try:
-        yield scaled
-    finally:
-        susp.suspend = original
-    if not any(c is None for c in calls):
-        raise RuntimeError("suspension_dampers: no transfer was built on the default suspension")
-
-
 def case(results: Path, speed: float, label: str, suspension_damping: float | None = None, **kw) -> tuple:
     from flexwheel.scenarios.reconstruct import ReconstructRequest, read_signals, reconstruct
 
     req = dict(speed_kmh=speed, noise_rms=0.01, seed=0, mass="lumped")
     req.update(kw)
     t0 = time.time()
-    if suspension_damping is None:
-        r = reconstruct(read_signals(results), ReconstructRequest(**req))
-        extra = {}
-    else:
-        with suspension_dampers(suspension_damping) as s:
-            r = reconstruct(read_signals(results), ReconstructRequest(**req))
-        extra = {"suspension_damping_scale": suspension_damping, "vertical_damping_n_s_m": s.vertical_damping}
+    extra = {}
+    if suspension_damping is not None:  # the primary suspension's dampers times this in the model (the run's kept)
+        from flexwheel.model.suspension import PrimarySuspension
+
+        req["damper_scale"] = suspension_damping
+        base = PrimarySuspension().vertical_damping
+        extra = {"suspension_damping_scale": suspension_damping, "vertical_damping_n_s_m": suspension_damping * base}
+    r = reconstruct(read_signals(results), ReconstructRequest(**req))
     row = {"label": label, "request": req, **extra, "wall_s": time.time() - t0, **r.to_dict()}
     row["run_speed_kmh"] = speed  # the run's (the result's speed_kmh is the model's)
     return row, r

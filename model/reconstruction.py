@@ -75,6 +75,7 @@ class TransferSettings:
     loss_factor: float = 0.0  # the wheelset's loss factor on the rotating body
     rayleigh: tuple[float, float] | None = None  # (alpha 1/s, beta s): C = alpha M + beta K_0 on the rotating body
     f_cut_hz: float | None = None  # modal cut-off (default 2 f_max + 2 Omega / 2 pi)
+    damper_scale: float = 1.0  # the primary suspension's dampers times this (suspended; a model error study)
 
     def check(self) -> None:
         if self.support not in SUPPORTS:
@@ -87,6 +88,8 @@ class TransferSettings:
             a, b = self.rayleigh
             if not (np.isfinite(a) and np.isfinite(b) and a >= 0 and b >= 0):
                 raise AnalysisError(f"rayleigh: alpha, beta must be finite and >= 0, got {self.rayleigh!r}")
+        if not (np.isfinite(self.damper_scale) and self.damper_scale >= 0):
+            raise AnalysisError(f"damper_scale: expected a finite factor >= 0, got {self.damper_scale!r}")
 
     def to_dict(self) -> dict:
         return {
@@ -97,6 +100,7 @@ class TransferSettings:
             "rayleigh_alpha": None if self.rayleigh is None else self.rayleigh[0],
             "rayleigh_beta": None if self.rayleigh is None else self.rayleigh[1],
             "f_cut_hz": self.f_cut_hz,
+            "damper_scale": self.damper_scale,
         }
 
 
@@ -110,13 +114,17 @@ class _Clamped:
 
 def wheelset_for(model, settings: TransferSettings, omega: float):
     """The wheelset (``.model``, ``.damping``) the transfer is built on: suspended or clamped, pre-stressed at
-    omega or not, consistent or lumped mass."""
+    omega or not, consistent or lumped mass; the default primary suspension's dampers times ``damper_scale``."""
     from .prestress import stress_stiffened
-    from .suspension import suspend
+    from .suspension import PrimarySuspension, suspend
 
     settings.check()
     if settings.support == "suspended":
-        ws = suspend(model)
+        base = PrimarySuspension()
+        k = settings.damper_scale
+        ws = suspend(
+            model, replace(base, vertical_damping=k * base.vertical_damping, lateral_damping=k * base.lateral_damping)
+        )
     else:
         ws = _Clamped(model, sp.csr_array((model.n, model.n)))
     m = ws.model

@@ -234,6 +234,7 @@ class ReconstructRequest:
     loss_factor: float | None = None  # None: the run's (0) or 1e-3 for a measurement
     rayleigh: tuple[float, float] | None = None  # (alpha 1/s, beta s); None: the run's (none for a measurement)
     damping_scale: float = 1.0  # the Rayleigh damping times this (a model error study)
+    damper_scale: float = 1.0  # the primary suspension's dampers times this (a model error study)
     lam: float | None = None
 
 
@@ -359,7 +360,12 @@ def settings_for(req: ReconstructRequest, sig: Signals) -> TransferSettings:
     loss = req.loss_factor if req.loss_factor is not None else (0.0 if sig.kind == "simulate" else 1e-3)
     mass = req.mass or ("lumped" if sig.kind == "simulate" else "consistent")
     return TransferSettings(
-        support=support, prestress=support == "suspended", mass=mass, loss_factor=loss, rayleigh=ray
+        support=support,
+        prestress=support == "suspended",
+        mass=mass,
+        loss_factor=loss,
+        rayleigh=ray,
+        damper_scale=req.damper_scale,
     )
 
 

@@ -40,6 +40,12 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--damping-scale", type=finite_float("damping-scale"), default=1.0, help="the run's Rayleigh damping times this"
     )
+    p.add_argument(
+        "--damper-scale",
+        type=finite_float("damper-scale"),
+        default=1.0,
+        help="the primary suspension's dampers times this (suspended models)",
+    )
     p.add_argument("--lambda", dest="lam", type=finite_float("lambda"), help="Tikhonov lambda (default: GCV)")
     p.add_argument("--png", metavar="OUT", help="draw true, Qm and reconstructed force and the band errors")
 
@@ -51,6 +57,8 @@ def run(args) -> int:
         raise AnalysisError(f"noise-rms: must be >= 0, got {args.noise_rms:g}")
     if args.damping_scale < 0:
         raise AnalysisError(f"damping-scale: must be >= 0, got {args.damping_scale:g}")
+    if args.damper_scale < 0:
+        raise AnalysisError(f"damper-scale: must be >= 0, got {args.damper_scale:g}")
     rayleigh = None
     if args.rayleigh is not None:
         try:
@@ -78,6 +86,7 @@ def run(args) -> int:
         loss_factor=args.loss_factor,
         rayleigh=rayleigh,
         damping_scale=args.damping_scale,
+        damper_scale=args.damper_scale,
         lam=args.lam,
     )
     res = reconstruct(sig, req)

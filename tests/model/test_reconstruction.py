@@ -197,3 +197,28 @@ def test_layouts_and_requests_refused(small, record, transfer):
         deconvolve(t, S1, S2, transfer, 2000.0, lam=-1.0)
     with pytest.raises(AnalysisError, match=r"^support:"):
         TransferSettings(support="floating").check()
+
+
+def test_damper_scale_scales_the_suspension_dampers(small):
+    """``damper_scale``: the suspended wheelset's damping matrix (the axle boxes' dampers, fixed frame) is the
+    default suspension's times the factor; and the transfer at the suspension's
+    bounce resonance (the wheelset on its springs, 6.5 Hz, where the dampers set the peak) rises as they halve
+    (measured 1.84 times; 2 for a peak that the dampers alone limit).
+    Refused by name below 0."""
+    from flexwheel.model.reconstruction import wheelset_for
+
+    base = TransferSettings(prestress=False)
+    half = TransferSettings(prestress=False, damper_scale=0.5)
+    a, b = wheelset_for(small, base, OMEGA), wheelset_for(small, half, OMEGA)
+    assert a.damping.nnz > 0
+    assert abs(b.damping - 0.5 * a.damping).max() <= 1e-12 * abs(a.damping).max()
+    nus = 2 * np.pi * np.linspace(2.0, 40.0, 77)
+    ta = BridgeTransfer.build(small, OMEGA, small.geometry.gauges, bridge_layout(16), 500.0, base)
+    tb = BridgeTransfer.build(small, OMEGA, small.geometry.gauges, bridge_layout(16), 500.0, half)
+    pa, pb = np.abs(ta(nus)).max(axis=(1, 2)), np.abs(tb(nus)).max(axis=(1, 2))
+    i = int(np.argmax(pa))
+    assert 0 < i < len(nus) - 1  # the resonance inside the sweep
+    print("bounce peak with the dampers halved / as they are:", pb.max() / pa.max(), "at", nus[i] / 2 / np.pi, "Hz")
+    assert pb.max() > 1.3 * pa.max()
+    with pytest.raises(AnalysisError, match="damper_scale"):
+        TransferSettings(damper_scale=-1.0).check()
