@@ -20,7 +20,11 @@ def add_arguments(p) -> None:
     add_geometry_argument(p)
     p.add_argument("--mesh-size", type=finite_float("mesh-size"), help="element size, m (default: the run's)")
     p.add_argument("--layout", type=int, default=16, help="gauges a bridge (default 16; must match the run's)")
-    p.add_argument("--method", default="deconvolution", help="deconvolution (default, one speed) or kalman")
+    p.add_argument(
+        "--method",
+        default="deconvolution",
+        help="deconvolution (default; one speed) or kalman (follows a changing speed)",
+    )
     p.add_argument("--out", metavar="DIR", default="runs/reconstruction", help="output folder")
     p.add_argument("--fmax-hz", type=finite_float("fmax-hz"), default=2000.0, help="highest frequency, Hz (2000)")
     p.add_argument("--fmin-hz", type=finite_float("fmin-hz"), default=20.0, help="lowest error band, Hz (20)")
