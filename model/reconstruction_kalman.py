@@ -51,7 +51,7 @@ from .response import contact_force
 
 TWO_PI = 2.0 * np.pi
 Q_FACTORS = 10.0 ** np.arange(-2.0, 2.01, 0.5)  # the grid of the random walk's intensity, times the reference
-R_FACTORS = 10.0 ** np.arange(-4.0, 0.01, 0.5)  # at a changing speed: the noise variance's, times the residual's
+R_FACTORS = 10.0 ** np.arange(-4.0, 0.01, 0.25)  # at a changing speed: the noise variance's, times the residual's
 
 
 @dataclass
