@@ -10,7 +10,8 @@ force), 0.5 s at 10 kHz, from the steady vibration at the starting speed. Cases:
 - ``constant``: 200 km/h throughout (the reference);
 - ``braking``: 200 km/h braking at 1.2 m/s^2 (service braking), 2.2 km/h over the record (1.1 %: more than the
   deconvolution takes);
-- ``steep``: 200 -> 160 km/h over the record (22 m/s^2, far beyond any braking: a test of the model following).
+- ``steep``: 200 -> 160 km/h over the record (22 m/s^2, far beyond any braking: a test of the model following);
+- ``steep_300``, ``steep_100``: the same 20 % over the record from 300 and from 100 km/h.
 
 Each record is reconstructed from its HDF5 file with the speed channel (``flexwheel reconstruct``'s path) at 0 and
 1 % sensor noise (seed 0); for the changing speeds also with the Kalman model held at the record's mean speed (the
@@ -43,7 +44,14 @@ from flexwheel.scenarios import reconstruct as rec
 RESULTS = Path(__file__).parent / "results"
 MESH = 0.05
 STATIC_N, RMS_N = 100e3, 10e3
-CASES = {"constant": (200.0, 0.0), "braking": (200.0, -1.2 * 0.5 / KMH), "steep": (200.0, -40.0)}  # km/h, change
+# start speed and its change over the record, km/h
+CASES = {
+    "constant": (200.0, 0.0),
+    "braking": (200.0, -1.2 * 0.5 / KMH),
+    "steep": (200.0, -40.0),
+    "steep_300": (300.0, -60.0),
+    "steep_100": (100.0, -20.0),
+}
 
 
 def record(work: Path, name: str, duration: float) -> Path:
