@@ -200,7 +200,7 @@ def expected_noise(results: Path, row: dict) -> list[list[float | None]]:
     sig = read_signals(results)
     req = ReconstructRequest(**rq)
     geo = _geometry(req, sig)
-    omega, points, layout = check_request(req, sig, geo)
+    omega, points, layout, _, _ = check_request(req, sig, geo)
     tr = BridgeTransfer.build(assemble_model(geo), omega, points, layout, req.fmax_hz, settings_for(req, sig))
     N, fs = len(sig.t), sig.fs
     var_ch = (rq["noise_rms"] ** 2) * (np.mean(sig.S1**2, axis=0) + np.mean(sig.S2**2, axis=0))  # (nb,) complex d

@@ -74,16 +74,11 @@ def record(work: Path, name: str, duration: float) -> Path:
 def reconstruct(path: Path, noise: float, hold: bool) -> dict:
     sig = rec.read_signals(path)
     req = rec.ReconstructRequest(
-        speed_kmh=None, mesh_size=MESH, method="kalman", noise_rms=noise, seed=0, loss_factor=0.0
+        speed_kmh=None, mesh_size=MESH, method="kalman", noise_rms=noise, seed=0, loss_factor=0.0, follow_speed=not hold
     )
-    saved = rec.VARYING_SPEED
-    rec.VARYING_SPEED = np.inf if hold else saved
-    try:
-        t0 = time.perf_counter()
-        res = rec.reconstruct(sig, req)
-        elapsed = time.perf_counter() - t0
-    finally:
-        rec.VARYING_SPEED = saved
+    t0 = time.perf_counter()
+    res = rec.reconstruct(sig, req)
+    elapsed = time.perf_counter() - t0
     out = res.to_dict()
     out["elapsed_s"] = elapsed
     return out

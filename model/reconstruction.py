@@ -204,6 +204,17 @@ def demodulate(t, S1, S2, omega: float, theta0: float = 0.0) -> np.ndarray:
     return demodulate_at(omega * np.asarray(t, float) + theta0, S1, S2)
 
 
+def _windowed(S1, S2) -> np.ndarray:
+    """h(t) (S1 - i S2), h a Hann window (it keeps the other lines' sidelobes off the once-per-revolution line)."""
+    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
+    return np.hanning(len(z))[:, None] * z
+
+
+def _line_power(zw: np.ndarray, angle) -> float:
+    """sum_b |sum_t zw_b(t) e^{-i theta(t)}|^2: the power of the line that follows the angle theta (n,)."""
+    return float(np.sum(np.abs(np.exp(-1j * np.asarray(angle)) @ zw) ** 2))
+
+
 def angle_scale_from_signal(S1, S2, angle, span: float = 0.05) -> tuple[float, complex]:
     """(s, line): the factor s on the wheel's angle (n,) (a speed profile's; Omega t at constant speed)
     that the bridges' own once-per-revolution line gives, and that line's complex sum.
@@ -216,7 +227,7 @@ def angle_scale_from_signal(S1, S2, angle, span: float = 0.05) -> tuple[float, c
     (``scenarios.reconstruct.static_phase``)."""
     angle = np.asarray(angle, float)
     z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
-    zw = np.hanning(len(angle))[:, None] * z  # the window keeps the other lines' sidelobes off the peak
+    zw = _windowed(S1, S2)
     sweep = angle[-1] - angle[0] + (angle[-1] - angle[-2])
     if not sweep > 0:
         raise AnalysisError("speed: the wheel does not turn over the record")
@@ -225,7 +236,7 @@ def angle_scale_from_signal(S1, S2, angle, span: float = 0.05) -> tuple[float, c
     grid = 1.0 + step * np.arange(-n, n + 1)
 
     def power(ss):
-        return np.array([np.sum(np.abs(np.exp(-1j * sk * angle) @ zw) ** 2) for sk in ss])
+        return np.array([_line_power(zw, sk * angle) for sk in ss])
 
     p = power(grid)
     i = int(np.clip(np.argmax(p), 1, len(grid) - 2))
@@ -259,12 +270,11 @@ def chirp_from_signal(t, S1, S2, omega_guess: float, span: float = 0.05, max_cha
     t = np.asarray(t, float)
     tc = t - t[0]
     T = tc[-1] + (tc[1] - tc[0])
-    z = np.asarray(S1, float) - 1j * np.asarray(S2, float)
-    zw = np.hanning(len(t))[:, None] * z
+    zw = _windowed(S1, S2)
     omega_c, _ = spin_from_signal(t, S1, S2, omega_guess, span)
 
     def power(w0, a):
-        return float(np.sum(np.abs(np.exp(-1j * (w0 * tc + 0.5 * a * tc * tc)) @ zw) ** 2))
+        return _line_power(zw, w0 * tc + 0.5 * a * tc * tc)
 
     p_const = power(omega_c, 0.0)
     a_step = np.pi / 2.0 / T**2

@@ -235,6 +235,7 @@ class ReconstructRequest:
     rayleigh: tuple[float, float] | None = None  # (alpha 1/s, beta s); None: the run's (none for a measurement)
     damping_scale: float = 1.0  # the Rayleigh damping times this (a model error study)
     damper_scale: float = 1.0  # the primary suspension's dampers times this (a model error study)
+    follow_speed: bool = True  # False: the Kalman model held at the mean speed (the angle still followed; a study)
     lam: float | None = None
 
 
@@ -283,8 +284,9 @@ def speed_of(req: ReconstructRequest, sig: Signals, geo) -> tuple[SpeedProfile, 
     return SpeedProfile.constant(req.speed_kmh * KMH, R), "given"
 
 
-def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, list, object]:
-    """(omega, gauge points, layout) after every check on the request against the signals and the geometry."""
+def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, list, object, SpeedProfile, str]:
+    """(omega, gauge points, layout, speed profile, its source: ``speed_of``) after every check on the request
+    against the signals and the geometry."""
     if req.method not in ("deconvolution", "kalman"):
         raise AnalysisError(f"method: expected deconvolution or kalman, got {req.method!r}")
     if req.speed_kmh is not None and not (np.isfinite(req.speed_kmh) and req.speed_kmh > 0):
@@ -340,7 +342,7 @@ def check_request(req: ReconstructRequest, sig: Signals, geo) -> tuple[float, li
         if len(geo.gauges) < nc:
             raise AnalysisError(f"geometry: {len(geo.gauges)} gauge point(s) for {nc} bridges")
         points = np.asarray(geo.gauges[:nc], float)
-    return omega, points, layout
+    return omega, points, layout, profile, source
 
 
 def settings_for(req: ReconstructRequest, sig: Signals) -> TransferSettings:
@@ -381,8 +383,7 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
     """Check, build the transfer at the (mean) speed, deconvolve, for the Kalman method filter and smooth, compare
     with the true force where known."""
     geo = _geometry(req, sig)
-    omega, points, layout = check_request(req, sig, geo)
-    profile, source = speed_of(req, sig, geo)
+    omega, points, layout, profile, source = check_request(req, sig, geo)
     settings = settings_for(req, sig)
     settings.check()
     add_noise(sig, req.noise_rms, req.seed)
@@ -415,7 +416,7 @@ def reconstruct(sig: Signals, req: ReconstructRequest) -> ReconstructionResult:
         # the condensed statics are accurate well below the cut-off: twice the deconvolution's (0.2 % to 1.9 kHz)
         fcut = 2.0 * transfer.f_cut_hz
         v = profile.speed(t)
-        if channel and np.ptp(v) > VARYING_SPEED * np.mean(v):
+        if channel and req.follow_speed and np.ptp(v) > VARYING_SPEED * np.mean(v):
             km = rk.varying_kalman(model, settings, profile, t, points, fcut, transfer.beta1)
             notices.append(f"the Kalman model follows the speed over {len(km.spins)} spins on one basis")
         else:

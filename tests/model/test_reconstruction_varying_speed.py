@@ -40,14 +40,9 @@ def braking(tmp_path_factory):
 def run(d, hold: bool = False):
     req = rec.ReconstructRequest(
         speed_kmh=None, geometry=str(d / "small.toml"), method="kalman", mass="consistent", loss_factor=0.0,
-        rayleigh=(2.0, 2e-6),
+        rayleigh=(2.0, 2e-6), follow_speed=not hold,
     )  # fmt: skip
-    saved = rec.VARYING_SPEED
-    rec.VARYING_SPEED = np.inf if hold else saved
-    try:
-        return rec.reconstruct(rec.read_signals(d / "braking.h5"), req)
-    finally:
-        rec.VARYING_SPEED = saved
+    return rec.reconstruct(rec.read_signals(d / "braking.h5"), req)
 
 
 def worst(res, lo=40.0, hi=1000.0):
